@@ -1,13 +1,11 @@
-"""Experiments ``biped-passive`` (paper Fig. 11) and ``biped-walk`` (Figs. 12–14), monolithic.
+"""Experiments ``biped-passive`` (paper Fig. 11) and ``biped-walk`` (Figs. 12–14).
 
-Plant (plant.biped.BipedSimulator) and controller (controller.biped_controller) in one
-process, sampled data at h = 1 ms: at every grid point the plant's outputs are read, the
-controller computes its commands, the ideal knee actuators realise them (actual ζ =
-clip(commanded) to [0, ζ0 + 1000], actual β_eq = commanded) and the hip-torque command goes
-to the motor model; all are held over the step. The plant's contact is compliant (no
-discrete state changes), so no event location is needed for the physics; touch-downs,
-lift-offs and VLOs are detected afterwards on the recorded grid from the plant's outputs.
-See docs/biped_walk.md.
+Each runs on the three FMUs (BipedController, KneeActuator, BipedPlant) under the master
+(``run_cosim``) or monolithically (``run_monolithic``): plant, controller and knee actuator
+in one process, advanced exactly as the master advances the FMUs (``orchestration.monolithic.
+BipedLoop``: grid h = 1 ms, Gauss–Seidel order controller, actuator, plant, touch-downs and
+lift-offs located by rollback). The two agree to the last bit. Steps, VLOs and speeds are
+read afterwards from the recorded plant outputs. See docs/biped_walk.md.
 """
 from __future__ import annotations
 
@@ -34,8 +32,12 @@ from controller.references import FourierReference, design_matrix, reference_rec
 from plant import biped_model as bm
 from plant.biped import BipedSimulator
 from plant.biped_model import BipedParams, leg_length
+from plant.ideal_actuator import IdealActuatorParams, IdealKneeActuator
+from plant.vsa import VsaKneeActuator, VsaParams
 
-from .results import CosimResult, EventRecord, build_data, fmi_type_of
+from .monolithic import BipedLoop, run_located
+from .results import CosimResult, EventRecord
+from .system import EventSpec
 
 PASSIVE_STOP = 8.0
 WALK_STOP = 20.0
@@ -107,48 +109,28 @@ def make_controller(cp: BipedControlParams, start: Start, reference=None) -> Bip
 
 
 # --- the sampled-data loop ----------------------------------------------------------------
+# touch-downs and lift-offs: the contact gaps' zero crossings, as the system file declares them
+BIPED_EVENTS = (EventSpec("plant", "ev_touchdown", -1), EventSpec("plant", "ev_liftoff", 1))
+
+
+def knee_actuator(control: BipedControlParams, vsa: dict | None = None):
+    """The knee actuators of the experiments: ideal (ζ clipped to [0, ζ0 + u_max]) or, with
+    ``vsa`` (VsaParams overrides), the vsaUT-II model; both start at rest at ζ0, β0."""
+    cmd, beta_eq = np.full(2, control.zeta0), np.full(2, control.beta0)
+    if vsa is None:
+        return IdealKneeActuator(IdealActuatorParams(control.zeta0, 0.0,
+                                                     control.zeta0 + control.u_max), cmd, beta_eq)
+    return VsaKneeActuator(VsaParams(**vsa), cmd, beta_eq)
+
+
 def run_biped(sim: BipedSimulator, controller: BipedController, stop_time: float,
-              step: float = 1e-3, stop_on_fall: bool = True) -> CosimResult:
-    """Monolithic sampled-data run on the grid k·step; stops at a fall (phase 4), or when
-    the robot stands still or walks backwards (vx < 0 for 0.2 s)."""
-    zmax = sim.params.zeta0 + 1000.0
-    rows, columns, types = [], None, None
-    t0 = sim.t
-    steps = max(1, math.ceil((stop_time - t0) / step - 1e-9))
-    stop_reason, back = "stop_time", 0
-    for k in range(steps + 1):
-        out = sim.outputs()
-        ctrl = controller.update(out)
-        zl = min(zmax, max(0.0, ctrl.zeta_left))
-        zr = min(zmax, max(0.0, ctrl.zeta_right))
-        sim.set_knee(zl, zr, ctrl.beta_eq_left, ctrl.beta_eq_right)
-        sim.set_hip_torque(ctrl.hip_torque)
-        out = sim.outputs()           # right limit at this point: inputs applied
-        cvals = [getattr(ctrl, n) for n in OUTPUT_NAMES]
-        if columns is None:
-            columns = [f"plant.{n}" for n in out] + [f"controller.{n}" for n in OUTPUT_NAMES]
-            types = [fmi_type_of(v) for v in list(out.values()) + cvals]
-        rows.append((sim.t, *out.values(), *cvals))
-        if k == steps:
-            break
-        if stop_on_fall and out["phase"] == 4:
-            stop_reason = "terminated"
-            break
-        back = back + 1 if out["vx"] < 0.0 else 0
-        if back * step > 0.2:
-            stop_reason = "stopped"
-            break
-        try:
-            sim.advance(min(stop_time, t0 + (k + 1) * step))
-        except RuntimeError as exc:   # integration failure
-            return CosimResult(build_data(columns, types, rows), [], "error", "plant", sim.t,
-                               failure_message=str(exc))
-    failed = stop_reason != "stop_time"
-    return CosimResult(build_data(columns, types, rows), [], stop_reason,
-                       failed_instance="plant" if failed else None,
-                       failure_time=sim.t if failed else None)
-
-
+              step: float = 1e-3, locate_events: bool = True, actuator=None) -> CosimResult:
+    """Monolithic run of the three-FMU system (``biped_system``) as the master runs it:
+    grid k·step, touch-downs and lift-offs located by rollback (or logged at the grid), the
+    controller sampled at every point; stops at a fall (phase 4)."""
+    actuator = actuator or knee_actuator(controller.params)
+    return run_located(BipedLoop(sim, controller, actuator), stop_time, step, BIPED_EVENTS,
+                       locate_events)
 
 
 # --- gait events from the plant outputs ---------------------------------------------------
@@ -295,16 +277,23 @@ REFERENCE_HARMONICS = 10
 REFERENCE_STEP = 4
 
 
-def run_passive(stop_time: float = PASSIVE_STOP, start: Start = PASSIVE_START,
-                control: BipedControlParams = PASSIVE_CONTROL, params: BipedParams | None = None,
-                step: float = 1e-3, sim_options: dict | None = None) -> CosimResult:
-    """``biped-passive`` (Fig. 11): constant knee stiffness ζ0, hip swing and retraction only."""
+def run_monolithic(control: BipedControlParams, reference: FourierReference | None = None,
+                   stop_time: float = WALK_STOP, start: Start = PASSIVE_START,
+                   params: BipedParams | None = None, step: float = 1e-3,
+                   sim_options: dict | None = None, locate_events: bool = True,
+                   vsa: dict | None = None) -> CosimResult:
+    """A biped experiment in one process, mirroring ``run_cosim`` on the same system."""
     params = params or BipedParams()
     state, _ = vlo_start(params, control, start)
     sim = BipedSimulator(params, state, **(SIM_OPTIONS if sim_options is None else sim_options))
-    result = run_biped(sim, make_controller(control, start), stop_time, step)
-    result.events = gait_events(result.data)
-    return result
+    return run_biped(sim, make_controller(control, start, reference), stop_time, step,
+                     locate_events, knee_actuator(control, vsa))
+
+
+def run_passive(stop_time: float = PASSIVE_STOP, start: Start = PASSIVE_START,
+                control: BipedControlParams = PASSIVE_CONTROL, **options) -> CosimResult:
+    """``biped-passive`` (Fig. 11): constant knee stiffness ζ0, hip swing and retraction only."""
+    return run_monolithic(control, None, stop_time, start, **options)
 
 
 def passive_reference(passive: CosimResult, index: int = REFERENCE_STEP,
@@ -315,15 +304,9 @@ def passive_reference(passive: CosimResult, index: int = REFERENCE_STEP,
 
 def run_walk(reference: FourierReference, stop_time: float = WALK_STOP,
              start: Start = PASSIVE_START, control: BipedControlParams = WALK_CONTROL,
-             params: BipedParams | None = None, step: float = 1e-3,
-             sim_options: dict | None = None) -> CosimResult:
+             **options) -> CosimResult:
     """``biped-walk`` (Figs. 12–14): the S-SLIP stiffness law on with ``reference``."""
-    params = params or BipedParams()
-    state, _ = vlo_start(params, control, start)
-    sim = BipedSimulator(params, state, **(SIM_OPTIONS if sim_options is None else sim_options))
-    result = run_biped(sim, make_controller(control, start, reference), stop_time, step)
-    result.events = gait_events(result.data)
-    return result
+    return run_monolithic(control, reference, stop_time, start, **options)
 
 
 # --- summaries ----------------------------------------------------------------------------
@@ -407,9 +390,8 @@ def format_summary(name: str, s: dict) -> str:
 
 # --- figures ------------------------------------------------------------------------------
 def _vlo_lines(ax, result):
-    for e in result.events:
-        if e.indicator.startswith("vlo"):
-            ax.axvline(e.time, color="k", ls="--", lw=0.6)
+    for time, _ in vlo_times(result.data):
+        ax.axvline(time, color="k", ls="--", lw=0.6)
 
 
 def plot_figures(result: CosimResult, out_dir, prefix: str, title: str,
@@ -487,8 +469,9 @@ def reference_json(reference: FourierReference | None) -> str:
 
 
 def biped_system(control: BipedControlParams, state0, reference=None, stop_time=WALK_STOP,
-                 step: float = 1e-3, start: Start = PASSIVE_START, actuator_mode: int = 0):
-    """The three-FMU system of the biped experiments (instance names of the contract)."""
+                 step: float = 1e-3, start: Start = PASSIVE_START, vsa: dict | None = None):
+    """The three-FMU system of the biped experiments (instance names of the contract);
+    ``vsa`` (VsaParams overrides) selects the vsaUT-II knee actuators (KneeActuator mode 1)."""
     from .system import system_from_dict
     zmax = control.zeta0 + control.u_max
     knees = [f"{v}_{leg}" for v in ("beta", "dbeta") for leg in ("left", "right")]
@@ -511,32 +494,29 @@ def biped_system(control: BipedControlParams, state0, reference=None, stop_time=
                 "start_alpha_lo": start.alpha_lo, "start_theta_lo": start.theta_lo,
                 "start_c_stance": start.x0, "reference": reference_json(reference)}},
             {"name": "actuator", "fmu": "KneeActuator.fmu", "parameters": {
-                "zeta0": control.zeta0, "zeta_min": 0.0, "zeta_max": zmax, "mode": actuator_mode,
-                "beta_eq_cmd_left": control.beta0, "beta_eq_cmd_right": control.beta0}},
+                "zeta0": control.zeta0, "zeta_min": 0.0, "zeta_max": zmax,
+                "mode": 0 if vsa is None else 1,
+                "beta_eq_cmd_left": control.beta0, "beta_eq_cmd_right": control.beta0,
+                **{f"vsa_{k}": v for k, v in (vsa or {}).items()}}},
             {"name": "plant", "fmu": "BipedPlant.fmu", "parameters": {
                 "state0": json.dumps([float(v) for v in state0]),
                 "rtol": SIM_OPTIONS["rtol"], "atol": SIM_OPTIONS["atol"]}}],
         "connections": connections,
-        "events": [{"instance": "plant", "variable": "ev_touchdown", "direction": -1},
-                   {"instance": "plant", "variable": "ev_liftoff", "direction": 1}],
+        "events": [{"instance": e.instance, "variable": e.variable, "direction": e.direction}
+                   for e in BIPED_EVENTS],
         "ordering": ["controller", "actuator", "plant"], "algorithm": "gauss-seidel",
         "step": step, "stop_time": stop_time})
 
 
 def run_cosim(fmu_dir, control: BipedControlParams, reference=None, stop_time=WALK_STOP,
               start: Start = PASSIVE_START, params: BipedParams | None = None,
-              locate_events: bool = True, actuator_mode: int = 0,
-              actuator_parameters: dict | None = None) -> CosimResult:
+              locate_events: bool = True, vsa: dict | None = None) -> CosimResult:
     """A biped experiment on the three FMUs under the master (touch-downs and lift-offs
     located and logged)."""
     from .master import run
     params = params or BipedParams()
     state, _ = vlo_start(params, control, start)
-    system = biped_system(control, state, reference, stop_time, start=start,
-                          actuator_mode=actuator_mode)
-    if actuator_mode == 1:
-        system.component("actuator").parameters.update(VSA_WALK if actuator_parameters is None
-                                                       else actuator_parameters)
+    system = biped_system(control, state, reference, stop_time, start=start, vsa=vsa)
     return run(system, fmu_dir, stop_time=stop_time, locate_events=locate_events)
 
 
@@ -544,7 +524,9 @@ def run_cosim(fmu_dir, control: BipedControlParams, reference=None, stop_time=WA
 # vsaUT-II actuators for the walk: the modelled pivot servo (30 rad/s, 5 A) is too slow for
 # the law's stiffness changes around touch-down and the robot falls in its first step; with
 # a 150 rad/s servo allowed 20 A peaks (the RE 30's stall current is ≈ 39 A) it walks.
-VSA_WALK = {"vsa_pivot_bandwidth": 150.0, "vsa_m1_i_max": 20.0}
+VSA_WALK = {"pivot_bandwidth": 150.0, "m1_i_max": 20.0}
+
+
 def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
                locate_events: bool = True, eps: float = WALK_CONTROL.eps,
                reference_step: int = REFERENCE_STEP, vsa: bool = False) -> dict:
@@ -562,11 +544,12 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     out = Path(out_dir)
 
     def run(control, ref, t_end):
+        actuator = VSA_WALK if vsa and control.stiffness_control else None
         if fmu_dir is None:
-            return (run_passive(t_end) if not control.stiffness_control
-                    else run_walk(ref, t_end, control=control))
+            return run_monolithic(control, ref, t_end, locate_events=locate_events,
+                                  vsa=actuator)
         return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events,
-                         actuator_mode=1 if vsa and control.stiffness_control else 0)
+                         vsa=actuator)
 
     passive = run(PASSIVE_CONTROL, None, stop_time or PASSIVE_STOP) if (
         kind == "biped-passive" or reference is None) else None

@@ -294,8 +294,6 @@ def _biped(kind, args):
     step = bw.REFERENCE_STEP if args.reference_step is None else args.reference_step
     if not eps >= 0 or step < 0:
         raise ParameterError(f"--eps must be >= 0 and --reference-step >= 0, got {eps}, {step}")
-    if args.vsa and fmu_dir is None:
-        raise ParameterError("--vsa needs the FMUs (the monolithic loop has ideal actuators)")
     summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference, not args.grid_events,
                             eps, step, args.vsa)
     print(json.dumps(summary, indent=1, default=float) if args.json else

@@ -15,6 +15,7 @@ from typing import Optional
 
 import numpy as np
 
+from controller.biped_controller import OUTPUT_NAMES as BIPED_OUTPUTS
 from controller.gait_controller import StiffnessController
 from plant.ideal_actuator import clipped_stiffness
 from plant.sslip import SslipSimulator
@@ -40,6 +41,14 @@ class SampledLoop:
                  zeta_bounds: tuple[float, float]):
         self.sim, self.controller, self.zeta_bounds = sim, controller, zeta_bounds
         self._point = None
+
+    @property
+    def running(self) -> bool:
+        return self.sim.running
+
+    @property
+    def time(self) -> float:
+        return self.sim.t
 
     def _plant_state(self):
         s = self.sim
@@ -84,6 +93,78 @@ class SampledLoop:
         self._point = None
 
 
+class BipedLoop:
+    """BipedPlant + KneeActuator + BipedController advanced as the master advances the
+    three FMUs of ``biped_walk.biped_system`` (Gauss–Seidel in the order controller,
+    actuator, plant): the controller samples the plant at the step start and holds its
+    commands; the actuator steps with the knee state at the step start and the plant takes
+    the actuator's outputs at the step end (the commands themselves for the ideal actuator,
+    which feeds them through; the pivot and equilibrium state for the vsaUT-II model)."""
+
+    ACTUATOR_COLUMNS = ("zeta", "beta_eq", "power_stiffness", "power_equilibrium")
+
+    def __init__(self, sim, controller, actuator):
+        self.sim, self.controller, self.actuator = sim, controller, actuator
+        self._point = None
+        self._h = None
+
+    @property
+    def running(self) -> bool:
+        return self.sim.outputs()["phase"] != 4     # the plant FMU terminates on a fall
+
+    @property
+    def time(self) -> float:
+        return self.sim.t
+
+    @staticmethod
+    def _commands(control):
+        return ((control.zeta_left, control.zeta_right),
+                (control.beta_eq_left, control.beta_eq_right))
+
+    def _apply(self, zeta, beta_eq, hip_torque):
+        self.sim.set_knee(zeta[0], zeta[1], beta_eq[0], beta_eq[1])
+        self.sim.set_hip_torque(hip_torque)
+
+    def point(self) -> dict:
+        """Outputs at the current point after the exchange there (the controller's on a copy
+        of its state, as the FMU computes them before its doStep commits the sample)."""
+        if self._point is None:
+            control = copy.copy(self.controller).update(self.sim.outputs())
+            zeta, beta_eq = self.actuator.outputs(*self._commands(control))
+            self._apply(zeta, beta_eq, control.hip_torque)
+            powers = (self.actuator.mean_powers(self._h) if self._h and
+                      hasattr(self.actuator, "mean_powers") else {})
+            actuator = {"zeta": zeta, "beta_eq": beta_eq,
+                        "power_stiffness": powers.get("el1", np.zeros(2)),
+                        "power_equilibrium": powers.get("el2", np.zeros(2))}
+            values = {f"plant.{k}": v for k, v in self.sim.outputs().items()}
+            values.update({f"actuator.{name}_{leg}": float(actuator[name][i])
+                           for name in self.ACTUATOR_COLUMNS
+                           for i, leg in enumerate(("left", "right"))})
+            values.update({f"controller.{n}": getattr(control, n) for n in BIPED_OUTPUTS})
+            self._point = values
+        return self._point
+
+    def step(self, time: float, step_size: float):
+        self._point, self._h = None, step_size
+        out = self.sim.outputs()
+        control = self.controller.update(out)
+        commands = self._commands(control)
+        self.actuator.step(step_size, *commands, (out["beta_left"], out["beta_right"]),
+                           (out["dbeta_left"], out["dbeta_right"]))
+        self._apply(*self.actuator.outputs(*commands), control.hip_torque)
+        self.sim.advance(time + step_size)
+
+    def snapshot(self):
+        return (self.sim.snapshot(), copy.copy(self.controller),
+                copy.deepcopy(self.actuator), self._h)
+
+    def restore(self, snap):
+        self.sim.restore(snap[0])
+        self.controller, self.actuator = copy.copy(snap[1]), copy.deepcopy(snap[2])
+        self._h, self._point = snap[3], None
+
+
 def run_sslip(sim: SslipSimulator, stop_time: float, step: float,
               controller: Optional[StiffnessController] = None, events=None,
               locate_events: bool = True, event_tol: float = 1e-9,
@@ -92,7 +173,18 @@ def run_sslip(sim: SslipSimulator, stop_time: float, step: float,
     shipped systems (default events: the plant's, plus the controller's ε surface)."""
     if events is None:
         events = PLANT_EVENTS + (CONTROLLER_EVENTS if controller is not None else ())
-    loop = SampledLoop(sim, controller, zeta_bounds)
+    return run_located(SampledLoop(sim, controller, zeta_bounds), stop_time, step, events,
+                       locate_events, event_tol)
+
+
+def run_located(loop, stop_time: float, step: float, events, locate_events: bool = True,
+                event_tol: float = 1e-9) -> CosimResult:
+    """The master's stepping (``orchestration.master``) on an in-process ``loop``: grid
+    k·step, every declared event detected and located by rollback to ``event_tol`` with a
+    point at the right end of its final bracket, or (``locate_events=False``) logged at the
+    grid. ``loop`` provides ``point()`` (outputs at the current point, keyed
+    ``instance.variable``), ``step(time, h)``, ``snapshot()``, ``restore(snap)``,
+    ``running`` and ``time``."""
     watches = [Watch(spec) for spec in events]
     keys = [f"{w.name}.{w.variable}" for w in watches]
     columns = list(loop.point())
@@ -136,17 +228,24 @@ def run_sslip(sim: SslipSimulator, stop_time: float, step: float,
     time = 0.0
     record(time)
     stop_reason = "stop_time"
-    for k in range(1, steps + 1):
-        grid_time = stop_time if k == steps else k * step
-        while time < grid_time and stop_reason == "stop_time":
-            time = advance_to(time, grid_time)
-            record(time)
-            if not sim.running:
-                stop_reason = "terminated"
-        if stop_reason != "stop_time":
-            break
+    try:
+        for k in range(1, steps + 1):
+            grid_time = stop_time if k == steps else k * step
+            while time < grid_time and stop_reason == "stop_time":
+                time = advance_to(time, grid_time)
+                record(time)
+                if not loop.running:
+                    stop_reason = "terminated"
+            if stop_reason != "stop_time":
+                break
+    except RuntimeError as exc:     # integration failure: keep what was recorded
+        return _result(columns, rows, log, "error", loop.time, str(exc))
+    return _result(columns, rows, log, stop_reason, loop.time)
+
+
+def _result(columns, rows, log, stop_reason, time, message=None) -> CosimResult:
     types = [fmi_type_of(v) for v in rows[0][1:]]
     failed = stop_reason != "stop_time"
     return CosimResult(build_data(columns, types, rows), log, stop_reason=stop_reason,
                        failed_instance="plant" if failed else None,
-                       failure_time=sim.t if failed else None)
+                       failure_time=time if failed else None, failure_message=message)

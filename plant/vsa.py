@@ -341,6 +341,11 @@ class VsaKneeActuator:
         """Actual output stiffness ζ(p) of each knee (N m/rad)."""
         return lever_stiffness(self.params, self.p)
 
+    def outputs(self, zeta_cmd=None, beta_eq_cmd=None) -> tuple[np.ndarray, np.ndarray]:
+        """Actual stiffness and equilibrium angle now (the state: no feedthrough of the
+        commands, which are accepted for the interface of ``IdealKneeActuator.outputs``)."""
+        return self.zeta, self.beta_eq.copy()
+
     def knee_torque(self, beta) -> np.ndarray:
         """Torque the spring applies to the knee, ζ (β_eq − β) (N m)."""
         return self.zeta * (self.beta_eq - np.asarray(beta, dtype=float))

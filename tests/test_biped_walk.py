@@ -44,7 +44,7 @@ def test_passive_walks_and_slows_down(passive):
     assert all(0.4 < s["length"] < 0.6 for s in steps)
     assert np.min(passive.data["plant.y"]) > 0.9
     # VLO events detected, one per step
-    vlo = [e for e in passive.events if e.indicator.startswith("vlo")]
+    vlo = bw.vlo_times(passive.data)
     assert len(vlo) >= len(steps)
 
 
@@ -84,20 +84,58 @@ def test_walk_converges_from_other_pushes(reference, vx0):
     assert s["last10_speed_mean"] == pytest.approx(0.69, abs=0.05)
 
 
-def test_passive_cosimulation_equals_the_monolithic_run(fmu_dir):
-    """Three FMUs under the master (events logged at the grid, see docs/biped_walk.md) vs the
-    monolithic sampled-data loop: the same samples, so the same trajectory to round-off."""
-    T = 0.8
-    co = bw.run_cosim(fmu_dir, bw.PASSIVE_CONTROL, stop_time=T, locate_events=False)
-    mono = bw.run_passive(stop_time=T)
+# Tolerances of the co-simulation vs monolithic comparison. Both run the same code on the same
+# samples, so any difference starts at round-off (plain-Python FMU kernels here, numba in the
+# monolithic loop). Event times are located to EVENT_TOL = 1e-9 s; a shift that small moves a
+# foot (≤ 2 m/s at touch-down) by ≤ 2e-9 m, where the Hunt–Crossley force k δ^1.5
+# (k = 5e6 N/m^1.5) is ≈ 5e-7 N, far below anything the trajectory resolves, so the hip state
+# is compared to 1e-8 m (m/s, rad). Measured: equal to the last bit.
+EVENT_TOL, STATE_TOL = 1e-9, 1e-8
+COMPARED = ("plant.x", "plant.y", "plant.vx", "plant.vy", "plant.hip_angle",
+            "plant.beta_left", "plant.beta_right", "actuator.zeta_left", "actuator.zeta_right")
+
+
+def assert_cosim_equals_monolithic(co, mono):
     assert co.stop_reason == mono.stop_reason == "stop_time"
     assert len(co.data) == len(mono.data)
-    for v in ("plant.x", "plant.y", "plant.vx", "plant.hip_angle", "plant.beta_right"):
-        assert np.max(np.abs(co[v] - mono[v])) < 1e-9, v
+    assert np.max(np.abs(co["time"] - mono["time"])) <= EVENT_TOL
+    assert [e.indicator for e in co.events] == [e.indicator for e in mono.events]
+    for a, b in zip(co.events, mono.events):
+        assert abs(a.time - b.time) <= EVENT_TOL, (a, b)
+    for v in COMPARED:
+        assert np.max(np.abs(co[v] - mono[v])) < STATE_TOL, v
+
+
+@pytest.mark.parametrize("locate", [True, False], ids=["located", "grid"])
+def test_passive_cosimulation_equals_the_monolithic_run(fmu_dir, locate):
+    """Three FMUs under the master vs the monolithic mirror (orchestration.monolithic.
+    BipedLoop) with touch-downs and lift-offs located by rollback or logged at the grid."""
+    T = 0.8
+    co = bw.run_cosim(fmu_dir, bw.PASSIVE_CONTROL, stop_time=T, locate_events=locate)
+    mono = bw.run_passive(stop_time=T, locate_events=locate)
+    assert_cosim_equals_monolithic(co, mono)
     touchdowns = [e.time for e in co.events if e.indicator == "ev_touchdown"]
     assert touchdowns, "the master logs the first touch-down"
-    first_mono = bw.footfalls(mono.data)[0][0]
-    assert abs(touchdowns[0] - first_mono) <= 1e-3 + 1e-12   # one grid step
+    first = bw.footfalls(mono.data)[0][0]
+    if locate:   # a located event adds a point: the footfall is on it
+        assert first in mono["time"] and abs(touchdowns[0] - first) <= EVENT_TOL
+    else:
+        assert 0 <= first - touchdowns[0] <= 1e-3 + 1e-12     # logged at the grid
+
+
+@pytest.mark.parametrize("vsa", [None, bw.VSA_WALK], ids=["ideal", "vsaUT-II"])
+def test_walk_cosimulation_equals_the_monolithic_run(fmu_dir, reference, vsa):
+    """The stiffness-controlled walk through two touch-downs (≈ 1 s), both knee actuators."""
+    ref, _ = reference
+    T = 1.1
+    co = bw.run_cosim(fmu_dir, bw.WALK_CONTROL, ref, stop_time=T, vsa=vsa)
+    mono = bw.run_walk(ref, stop_time=T, vsa=vsa)
+    assert sum(e.indicator == "ev_touchdown" for e in co.events) >= 2
+    assert_cosim_equals_monolithic(co, mono)
+    if vsa is not None:
+        for v in ("actuator.power_stiffness_left", "actuator.power_equilibrium_right"):
+            assert np.max(np.abs(co[v])) > 1.0            # the motors work ...
+            assert np.max(np.abs(co[v] - mono[v])) < 1e-6, v   # ... and agree
 
 
 def test_cli_biped_passive_monolithic(tmp_path, capsys):
