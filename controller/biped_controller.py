@@ -167,6 +167,7 @@ class BipedController:
     alpha_lo: float = math.nan
     theta_lo: float = math.nan   # swing-minus-stance hip angle at swing lift-off
     c_last: float = math.nan
+    s_footfall: float = math.nan   # phase s at the last footfall (nan: none seen yet)
     steps: int = 0
 
     def __post_init__(self):
@@ -226,6 +227,7 @@ class BipedController:
             if contact[sw] and self.rho(v) >= self.params.rho_touchdown_min:
                 self.phase, self.leading = PHASE_DS, sw          # touch-down of the swing leg
                 self.c_last = v[("c_left", "c_right")[sw]]
+                self.s_footfall = v["x"] - self.c_last
                 self.steps += 1
                 if not contact[st]:                               # landed from flight
                     self._lift_off(v, sw, PHASE_SS)
@@ -242,7 +244,7 @@ class BipedController:
             elif contact[tr] and not contact[ld]:                 # leading foot bounced off
                 self.phase, self.leading = PHASE_SS, -1
                 self.steps -= 1
-                self.c_last = v[("c_left", "c_right")[tr]]
+                self.c_last, self.s_footfall = v[("c_left", "c_right")[tr]], math.nan
 
     # --- the control law ----------------------------------------------------------------
     def update(self, v: Mapping[str, float]) -> BipedControlOutput:
@@ -257,7 +259,8 @@ class BipedController:
         u = [0.0, 0.0]
         regime, h1, h2 = REGIME_OFF, math.nan, math.nan
         s = x - self.c_last
-        ref_values = self.reference.evaluate(s) if self.reference is not None else None
+        ref_values = (self.reference.evaluate(s, self.s_footfall)
+                      if self.reference is not None else None)
         if ref_values is not None:
             h1, h2 = y - ref_values[0], vx - ref_values[3]
         if self.phase == PHASE_DS:

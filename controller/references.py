@@ -56,6 +56,15 @@ class FourierReference:
 
     ``y_coef``/``v_coef`` hold [a0, a1, b1, a2, b2, ...]; ``alpha0`` is the gait's angle of
     attack (also the touch-down command), s_td = −L0 cos α0.
+
+    A reference taken from one measured step (the biped's) may add to ẋ* the term
+    J·impact_saw(φ) (``v_jump``, :func:`impact_saw`) in the phase since the last footfall,
+    φ = (s − s_ff)/L_g held in [0, 1]: the series stays smooth while ẋ* drops by J within
+    ``v_jump_width`` of φ_j = ``v_jump_phase``, just after the footfall, as ẋ does at the
+    impact, wherever the foot lands (s_ff = s_td when no footfall is known). Such a
+    reference also sets ``clamp_phase``: θ is held in [0, 1] (the step's end values, zero
+    slopes) so that a step longer or shorter than the reference's does not wrap the series
+    across the impact before the footfall does.
     """
 
     y_coef: np.ndarray
@@ -66,6 +75,10 @@ class FourierReference:
     y_fit_error: float = math.nan
     v_fit_error: float = math.nan
     name: str = ""
+    v_jump: float = 0.0
+    v_jump_phase: float = 0.0
+    v_jump_width: float = 0.0
+    clamp_phase: bool = False
 
     @property
     def harmonics(self) -> int:
@@ -75,10 +88,15 @@ class FourierReference:
     def s_td(self) -> float:
         return -self.L0 * math.cos(self.alpha0)
 
-    def evaluate(self, s: float):
-        """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) at phase s (ds/dx = 1)."""
+    def evaluate(self, s: float, s_footfall: float = math.nan):
+        """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) at phase s (ds/dx = 1), the last footfall at
+        phase ``s_footfall``."""
         w = 2.0 * math.pi / self.step_length
-        theta = w * (s - self.s_td)
+        x = s - self.s_td
+        held = self.clamp_phase and not 0.0 <= x <= self.step_length
+        if held:
+            x = min(max(x, 0.0), self.step_length)
+        theta = w * x
         y, dy, ddy = self.y_coef[0], 0.0, 0.0
         v, dv = self.v_coef[0], 0.0
         for k in range(1, self.harmonics + 1):
@@ -91,7 +109,37 @@ class FourierReference:
             ddy -= kw * kw * (ay * c + by * sn)
             v += av * c + bv * sn
             dv += kw * (bv * c - av * sn)
+        if held:
+            dy = ddy = dv = 0.0
+        if self.v_jump:
+            vj, dvj = self._jump(s, s_footfall)
+            v, dv = v + vj, dv + dvj
         return y, dy, ddy, v, dv
+
+    def _jump(self, s: float, s_footfall: float) -> tuple[float, float]:
+        """The impact term J·impact_saw(φ) and its slope d/dx."""
+        s_ff = s_footfall if math.isfinite(s_footfall) else self.s_td
+        phi = (s - s_ff) / self.step_length
+        value, slope = impact_saw(phi, self.v_jump_phase, self.v_jump_width)
+        return self.v_jump * value, self.v_jump * slope / self.step_length
+
+
+def impact_saw(phi: float, phi_j: float, width: float) -> tuple[float, float]:
+    """(g, dg/dφ) of g(φ) = φ − ½ − ramp((φ − φ_j)/width + ½), ramp clipped to [0, 1], φ held
+    in [0, 1]: slope 1 except a drop by 1 over [φ_j − width/2, φ_j + width/2] (a jump at φ_j
+    for width 0); g(0) = g(1) when the drop lies inside the step."""
+    if not 0.0 <= phi <= 1.0:
+        phi = min(max(phi, 0.0), 1.0)
+        return phi - 0.5 - _ramp(phi, phi_j, width), 0.0
+    in_drop = width > 0.0 and abs(phi - phi_j) < 0.5 * width
+    return phi - 0.5 - _ramp(phi, phi_j, width), 1.0 - (1.0 / width if in_drop else 0.0)
+
+
+def _ramp(phi, phi_j, width):
+    if width <= 0.0:
+        return np.where(phi >= phi_j, 1.0, 0.0) if isinstance(phi, np.ndarray) else float(phi >= phi_j)
+    return np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0) if isinstance(phi, np.ndarray) \
+        else min(max((phi - phi_j) / width + 0.5, 0.0), 1.0)
 
 
 def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReference:
@@ -106,6 +154,7 @@ def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReferenc
     return replace(a, y_coef=mix(pad(a.y_coef), pad(b.y_coef)),
                    v_coef=mix(pad(a.v_coef), pad(b.v_coef)),
                    step_length=mix(a.step_length, b.step_length), alpha0=mix(a.alpha0, b.alpha0),
+                   v_jump=mix(a.v_jump, b.v_jump),
                    name=f"{a.name}->{b.name}@{w:.3g}")
 
 
@@ -185,11 +234,15 @@ def reference_from_record(record: dict) -> FourierReference:
     return FourierReference(np.array(record["y_coef"], float), np.array(record["v_coef"], float),
                             record["step_length"], record["alpha0"], record["L0"],
                             record.get("y_fit_error", math.nan),
-                            record.get("v_fit_error", math.nan), record.get("name", ""))
+                            record.get("v_fit_error", math.nan), record.get("name", ""),
+                            record.get("v_jump", 0.0), record.get("v_jump_phase", 0.0),
+                            record.get("v_jump_width", 0.0), record.get("clamp_phase", False))
 
 
 def reference_record(ref: FourierReference) -> dict:
     """A reference as plain JSON-able data (coefficients, step length, α0, L0, fit errors)."""
     return {"y_coef": ref.y_coef.tolist(), "v_coef": ref.v_coef.tolist(),
             "step_length": ref.step_length, "alpha0": ref.alpha0, "L0": ref.L0,
-            "y_fit_error": ref.y_fit_error, "v_fit_error": ref.v_fit_error, "name": ref.name}
+            "y_fit_error": ref.y_fit_error, "v_fit_error": ref.v_fit_error, "name": ref.name,
+            "v_jump": ref.v_jump, "v_jump_phase": ref.v_jump_phase,
+            "v_jump_width": ref.v_jump_width, "clamp_phase": ref.clamp_phase}

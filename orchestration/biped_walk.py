@@ -28,7 +28,7 @@ from controller.biped_controller import (
     min_jerk,
     retraction,
 )
-from controller.references import FourierReference, design_matrix, reference_record
+from controller.references import FourierReference, _ramp, design_matrix, reference_record
 from plant import biped_model as bm
 from plant.biped import BipedSimulator
 from plant.biped_model import BipedParams, leg_length
@@ -228,33 +228,60 @@ def extract_step(data, index: int = 1) -> StepData:
                     float(c1 - c0), alpha, L)
 
 
+IMPACT_WINDOW = 0.1   # of the step after its footfall: where the impact drop is searched
+IMPACT_WIDTHS = (0.0, 0.005, 0.01, 0.015, 0.02, 0.03)   # drop widths tried (of the step)
+
+
+def _fit_with_jump(X, theta, f):
+    """Least squares f ≈ X c + J impact_saw(θ; θ_j, w) with (θ_j, w) the sample of the impact
+    window and drop width that leave the least residual. Returns (c, J, θ_j, w)."""
+    best = None
+    for width in IMPACT_WIDTHS:
+        for theta_j in theta[theta < IMPACT_WINDOW]:
+            A = np.column_stack([X, theta - 0.5 - _ramp(theta, theta_j, width)])
+            sol = np.linalg.lstsq(A, f, rcond=None)[0]
+            r = float(np.sum((A @ sol - f) ** 2))
+            if best is None or r < best[0]:
+                best = (r, sol, float(theta_j), width)
+    _, sol, theta_j, width = best
+    return sol[:-1], float(sol[-1]), theta_j, width
+
+
 def fit_step_reference(step: StepData, harmonics: int = 12, name: str = "biped") -> tuple:
-    """Fourier reference of one (non-periodic) step, closed by removing the linear trend
-    that joins its end to its start: f_p(θ) = f(θ) − Δf (θ − ½), Δf = f(end) − f(start),
-    θ = (s − s_td)/L_g ∈ [0, 1) (the mean is kept). Returns (reference, report) with the
-    series error against the closed data and the total error against the raw step."""
+    """Fourier reference of one (non-periodic) step in θ = (s − s_td)/L_g ∈ [0, 1), by least
+    squares. Height: closed by removing the linear trend that joins its end to its start,
+    f_p(θ) = f(θ) − Δf (θ − ½), Δf = f(end) − f(start) (the mean is kept): y is continuous
+    at touch-down, so the reference is periodic. Speed: ẋ drops within ≈ 15 ms of the
+    footfall (the impact), which a periodic series can only smear over both sides of it; a
+    sawtooth J (((θ − θ_j) mod 1) − ½) is fitted with the series, θ_j the sample in the
+    step's first ``IMPACT_WINDOW`` that leaves the least residual, so ẋ* drops by J there
+    (``FourierReference.v_jump``; the phase is clamped to the step). Returns (reference,
+    report): the series' error against the data it fits and against the raw step."""
     theta = (step.s - step.s_td) / step.step_length
-    # end values: extrapolate one sample past the last (the next footfall is at θ = 1)
     rep = {"harmonics": harmonics, "samples": len(theta)}
-    coefs = []
-    for key, f in (("y", step.y), ("vx", step.vx)):
-        f_end = f[-1] + (f[-1] - f[-2]) * (1.0 - theta[-1]) / (theta[-1] - theta[-2])
-        delta = f_end - f[0]
-        fp = f - delta * (theta - 0.5)
-        X = design_matrix(theta, harmonics)
-        c = np.linalg.lstsq(X, fp, rcond=None)[0]
-        fit = X @ c
-        coefs.append(c)
-        rep[f"{key}_closing_jump"] = float(delta)
-        rep[f"{key}_fit_error_max"] = float(np.max(np.abs(fit - fp)))
-        rep[f"{key}_fit_error_rms"] = float(np.sqrt(np.mean((fit - fp) ** 2)))
-        rep[f"{key}_raw_error_max"] = float(np.max(np.abs(fit - f)))
-        rep[f"{key}_mean"] = float(np.mean(f))
+    X = design_matrix(theta, harmonics)
+    # height: end value extrapolated one sample past the last (the next footfall is at θ = 1)
+    y_end = step.y[-1] + (step.y[-1] - step.y[-2]) * (1.0 - theta[-1]) / (theta[-1] - theta[-2])
+    y_jump = y_end - step.y[0]
+    y_closed = step.y - y_jump * (theta - 0.5)
+    cy = np.linalg.lstsq(X, y_closed, rcond=None)[0]
+    cv, v_jump, theta_j, width = _fit_with_jump(X, theta, step.vx)
+    saw = theta - 0.5 - _ramp(theta, theta_j, width)
+    fits = {"y": (X @ cy, y_closed, step.y), "vx": (X @ cv + v_jump * saw, step.vx, step.vx)}
+    for key, (fit, target, raw) in fits.items():
+        rep[f"{key}_fit_error_max"] = float(np.max(np.abs(fit - target)))
+        rep[f"{key}_fit_error_rms"] = float(np.sqrt(np.mean((fit - target) ** 2)))
+        rep[f"{key}_raw_error_max"] = float(np.max(np.abs(fit - raw)))
+        rep[f"{key}_mean"] = float(np.mean(raw))
+    rep.update(y_closing_jump=float(y_jump), vx_impact_jump=v_jump, vx_impact_phase=theta_j,
+               vx_impact_width=width)
     # FourierReference's phase origin is s_td = −L0 cos α0: use the measured touch-down
     # (s_td = x − c = −L_td cos α_td for a measured step; L0 chosen so that it holds exactly)
     L0 = -step.s_td / math.cos(step.alpha_td)
-    ref = FourierReference(coefs[0], coefs[1], step.step_length, step.alpha_td, L0,
-                           rep["y_fit_error_max"], rep["vx_fit_error_max"], name)
+    ref = FourierReference(cy, cv, step.step_length, step.alpha_td, L0,
+                           rep["y_fit_error_max"], rep["vx_fit_error_max"], name,
+                           v_jump=v_jump, v_jump_phase=theta_j, v_jump_width=width,
+                           clamp_phase=True)
     rep.update(step_length=step.step_length, s_td=step.s_td,
                alpha_td_deg=math.degrees(step.alpha_td))
     return ref, rep
@@ -262,7 +289,7 @@ def fit_step_reference(step: StepData, harmonics: int = 12, name: str = "biped")
 
 # --- the two experiments ------------------------------------------------------------------
 SIM_OPTIONS = {"rtol": 1e-6, "atol": 1e-8}   # checked against 1e-8/1e-9, docs/biped_walk.md
-PASSIVE_START = Start(vx0=0.7)
+PASSIVE_START = Start(vx0=0.6)   # first full step at 0.70 m/s, as Fig. 11 starts
 PASSIVE_CONTROL = BipedControlParams(stiffness_control=False)
 # walk: the paper's law and gains; hip held at θ_td in DS and μ = 3e-3 (docs/biped_walk.md)
 # ε = 0.2 m, not the paper's 0.1 m: with 0.1 the velocity law (18) acts for 0.13–0.19 s after
@@ -271,10 +298,9 @@ PASSIVE_CONTROL = BipedControlParams(stiffness_control=False)
 # (docs/biped_walk.md, robustness table). ε = 0.1 is still a parameter (--eps).
 WALK_CONTROL = BipedControlParams(stiffness_control=True, hip_in_ds="hold", mu=3e-3, eps=0.2)
 REFERENCE_HARMONICS = 10
-# The paper takes its reference from the passive walk's second step, at ≈ 0.7 m/s. Ours
-# starts faster (0.82 m/s), so the step used is the one at the paper's speed: step 4
-# (0.725 m/s); step 0 is the paper's "second step" (first full one) and gives 0.86 m/s.
-REFERENCE_STEP = 4
+# The paper's reference step: the passive walk's second step, the first full one (index 0,
+# right stance; the run starts at left-stance VLO).
+REFERENCE_STEP = 0
 
 
 def run_monolithic(control: BipedControlParams, reference: FourierReference | None = None,
@@ -383,8 +409,8 @@ def format_summary(name: str, s: dict) -> str:
         lines.append(f"  reference: {r['harmonics']} harmonics, y fit error max "
                      f"{r['y_fit_error_max'] * 1e3:.2f} mm (raw {r['y_raw_error_max'] * 1e3:.2f}), "
                      f"vx fit error max {r['vx_fit_error_max']:.3f} m/s (rms "
-                     f"{r['vx_fit_error_rms']:.3f}, raw {r['vx_raw_error_max']:.3f}), closing "
-                     f"jumps {r['y_closing_jump'] * 1e3:.2f} mm, {r['vx_closing_jump']:.3f} m/s")
+                     f"{r['vx_fit_error_rms']:.3f}), height closing jump "
+                     f"{r['y_closing_jump'] * 1e3:.2f} mm, impact jump {r['vx_impact_jump']:.3f} m/s")
     return "\n".join(lines)
 
 

@@ -269,8 +269,8 @@ def add_biped_args(p: argparse.ArgumentParser):
     p.add_argument("--reference", type=Path, default=None,
                    help="biped-walk: reference.json from biped-passive (default: run it)")
     p.add_argument("--reference-step", type=int, default=None,
-                   help="passive step the reference is fitted to (default 4: the step at "
-                        "the paper's reference speed; 0 is the paper's 'second step')")
+                   help="passive step the reference is fitted to (default 0: the first "
+                        "full step, the paper's 'second step')")
     p.add_argument("--vsa", action="store_true",
                    help="biped-walk: vsaUT-II knee actuators (KneeActuator mode 1), not ideal")
     p.add_argument("--eps", type=float, default=None,

@@ -93,7 +93,7 @@ class BipedParams:
     beta_max: float = math.pi
     k_stop: float = 2000.0                    # N m/rad
     d_stop: float = 1.0                       # s/rad, stop torque k p (1 + d ṗ)
-    b_knee: float = 0.5                       # N m s/rad viscous knee friction
+    b_knee: float = 2.5                       # N m s/rad viscous knee friction (docs/biped.md)
     b_hip: float = 0.05                       # N m s/rad viscous hip friction
     y_fall: float = 0.6                       # m, hip below: phase 4 (fallen)
     contact: ContactParams = field(default_factory=ContactParams)

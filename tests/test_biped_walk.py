@@ -30,58 +30,62 @@ def reference(passive):
 
 
 def test_passive_walks_and_slows_down(passive):
+    """Fig. 11: from a push at left-stance VLO the constant-stiffness walk starts at
+    ≈ 0.7 m/s and loses speed every step (towards a standstill)."""
     assert passive.completed
     steps = step_table(passive.data)
     speeds = [s["speed_avg"] for s in steps]
     assert len(steps) >= 5
-    assert 0.7 <= speeds[0] <= 0.9                        # ≈ 0.7 m/s start (paper)
-    assert speeds[0] > speeds[1] > speeds[2]               # first three steps slow down
-    strides = np.array(speeds[:len(speeds) // 2 * 2]).reshape(-1, 2).mean(axis=1)
-    assert np.all(np.diff(strides) < 0)                    # and every stride (L + R step)
+    assert speeds[0] == pytest.approx(0.7, abs=0.05)          # measured 0.700
+    assert np.all(np.diff(speeds) < 0)                        # every step slower
     # alternating legs, plausible step lengths, never fallen
     legs = [leg for _, leg, _ in footfalls(passive.data)]
     assert all(a != b for a, b in zip(legs, legs[1:]))
     assert all(0.4 < s["length"] < 0.6 for s in steps)
     assert np.min(passive.data["plant.y"]) > 0.9
     # VLO events detected, one per step
-    vlo = bw.vlo_times(passive.data)
-    assert len(vlo) >= len(steps)
+    assert len(bw.vlo_times(passive.data)) >= len(steps)
 
 
 def test_reference_fit_error_reported(reference):
     ref, rep = reference
     assert rep["harmonics"] == ref.harmonics == 10
     for key in ("y_fit_error_max", "vx_fit_error_max", "y_raw_error_max", "vx_raw_error_max",
-                "y_closing_jump", "vx_closing_jump"):
+                "y_closing_jump", "vx_impact_jump", "vx_impact_phase", "vx_impact_width"):
         assert math.isfinite(rep[key])
-    # step 4 (the default): 2.55 mm, 0.211 m/s (impact dip); step 0 fits to 0.55 mm, 0.135
-    assert rep["y_fit_error_max"] < 3e-3
-    assert rep["vx_fit_error_max"] < 0.25
+    # measured: y 0.6 mm, ẋ 0.066 m/s; without the impact term ẋ's error is 0.13 m/s
+    assert rep["y_fit_error_max"] < 1e-3
+    assert rep["vx_fit_error_max"] < 0.1
     assert 0.45 < ref.step_length < 0.6
-    # the phase origin is the measured touch-down; the series is periodic over one step
+    # the impact: ẋ drops by ≈ 0.23 m/s within the first 10 % of the step
+    assert 0.1 < ref.v_jump < 0.4 and 0.0 <= ref.v_jump_phase < bw.IMPACT_WINDOW
+    # the phase origin is the measured touch-down; the height series is periodic over a step
     a, b = ref.evaluate(ref.s_td), ref.evaluate(ref.s_td + ref.step_length)
-    assert a[0] == pytest.approx(b[0], abs=1e-12) and a[3] == pytest.approx(b[3], abs=1e-12)
+    assert a[0] == pytest.approx(b[0], abs=1e-12)
 
 
 def test_walk_with_stiffness_control_converges(reference):
-    """≥ 20 steps without a fall at 0.65 ± 0.1 m/s, hip-height error < 1.5 cm (paper)."""
+    """Figs. 12–13: ≥ 20 steps without a fall at 0.65 ± 0.1 m/s, a limit cycle (stride speed
+    variation < 2 %), hip-height error < 1.5 cm, velocity error < 0.1 m/s, hip < 60 W."""
     ref, rep = reference
     s = summarize(run_walk(ref), rep)
     assert s["stop_reason"] == "stop_time" and s["steps"] >= 20
-    assert s["last10_speed_mean"] == pytest.approx(0.65, abs=0.1)   # measured 0.685
-    assert s["max_abs_h1"] < 0.015                                   # measured 0.79 cm
-    assert s["last10_stride_variation"] < 0.05   # measured 3.3 % (issue's floor 2 %: missed)
-    assert s["max_abs_hip_power"] < 60.0                             # measured 40 W
+    assert s["last10_speed_mean"] == pytest.approx(0.65, abs=0.1)   # measured 0.659
+    assert s["last10_stride_variation"] < 0.02                       # measured 0.3 %
+    assert s["max_abs_h1"] < 0.015                                   # measured 0.52 cm
+    assert s["max_abs_h2"] < 0.1                                     # measured 0.080 m/s
+    assert s["max_abs_hip_power"] < 60.0                             # measured 32 W
 
 
 @pytest.mark.parametrize("vx0", [0.5, 0.8])
 def test_walk_converges_from_other_pushes(reference, vx0):
-    """Robustness: other initial pushes reach the same gait (ε = 0.2 m; with the paper's
-    0.1 m these fall after 3 steps, docs/biped_walk.md)."""
+    """Robustness: other initial pushes reach the same gait (an attractor: 0.659 m/s from
+    pushes of 0.5–0.8 m/s, docs/biped_walk.md)."""
     ref, rep = reference
     s = summarize(run_walk(ref, start=dataclasses.replace(PASSIVE_START, vx0=vx0)), rep)
     assert s["stop_reason"] == "stop_time" and s["steps"] >= 20
-    assert s["last10_speed_mean"] == pytest.approx(0.69, abs=0.05)
+    assert s["last10_speed_mean"] == pytest.approx(0.659, abs=0.01)
+    assert s["last10_stride_variation"] < 0.02
 
 
 # Tolerances of the co-simulation vs monolithic comparison. Both run the same code on the same

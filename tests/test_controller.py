@@ -175,3 +175,85 @@ def test_reference_store_round_trip_and_fallback(tmp_path, paper_params, refs):
     other = GaitSpec(math.radians(68), 0.224, math.radians(170), 0.3, 0.95, "other")
     fitted = load_or_fit(other, paper_params, store)       # not stored: found and fitted
     assert fitted.alpha0 == pytest.approx(math.radians(68)) and fitted.y_fit_error < 1e-6
+
+
+# --- the impact term of a reference taken from one measured step (biped) -------------------
+def _measured_step_reference(refs, v_jump=0.25, phase=0.02, width=0.01):
+    from dataclasses import replace
+    return replace(refs["slow"], v_jump=v_jump, v_jump_phase=phase, v_jump_width=width,
+                   clamp_phase=True)
+
+
+@pytest.mark.parametrize("width", [0.0, 0.01])
+def test_impact_saw_drops_by_one_and_is_periodic(width):
+    from controller.references import impact_saw
+    g = lambda phi: impact_saw(phi, 0.05, width)   # noqa: E731
+    assert g(0.0)[0] == pytest.approx(g(1.0)[0], abs=1e-15)
+    before, after = g(0.05 - width / 2 - 1e-9)[0], g(0.05 + width / 2 + 1e-9)[0]
+    assert before - after == pytest.approx(1.0 - width, abs=1e-8)
+    for phi in (0.01, 0.3, 0.9):            # slope 1 away from the drop ...
+        assert g(phi)[1] == 1.0
+        assert (g(phi + 1e-7)[0] - g(phi - 1e-7)[0]) / 2e-7 == pytest.approx(1.0, abs=1e-6)
+    if width:                                # ... and 1 − 1/width inside it
+        assert g(0.05)[1] == pytest.approx(1.0 - 1.0 / width)
+    assert g(-0.1) == (g(0.0)[0], 0.0) and g(1.2) == (g(1.0)[0], 0.0)   # held outside
+
+
+def test_impact_term_follows_the_footfall_and_has_analytic_slopes(refs):
+    base = refs["slow"]
+    ref = _measured_step_reference(refs)
+    L, s_td = ref.step_length, ref.s_td
+    s = s_td + 0.3 * L
+    dv_fd = (ref.evaluate(s + 1e-7)[3] - ref.evaluate(s - 1e-7)[3]) / 2e-7
+    assert ref.evaluate(s)[4] == pytest.approx(dv_fd, rel=1e-6)
+    # the height series is untouched; ẋ* differs from the plain series by J·g
+    assert ref.evaluate(s)[:3] == base.evaluate(s)[:3]
+    # the drop happens φ_j·L after the footfall, wherever the footfall is
+    for s_ff in (s_td, s_td + 0.03):
+        pre = ref.evaluate(s_ff + (0.02 - 0.006) * L, s_ff)[3]
+        post = ref.evaluate(s_ff + (0.02 + 0.006) * L, s_ff)[3]
+        assert pre - post == pytest.approx(0.25 * (1 - 0.012 + 0.002), abs=0.02)
+
+
+def test_clamped_reference_holds_the_step_end_values(refs):
+    ref = _measured_step_reference(refs)
+    L, s_td = ref.step_length, ref.s_td
+    end, late = ref.evaluate(s_td + L), ref.evaluate(s_td + 1.05 * L)
+    assert late[0] == end[0] and late[3] == pytest.approx(end[3], abs=1e-12)
+    assert late[1] == late[2] == late[4] == 0.0
+    # unclamped (the S-SLIP references) the series wraps
+    assert refs["slow"].evaluate(s_td + 1.05 * L)[0] == pytest.approx(
+        refs["slow"].evaluate(s_td + 0.05 * L)[0], abs=1e-12)
+
+
+def test_reference_record_round_trip_keeps_the_impact_term(refs):
+    from controller.references import reference_from_record, reference_record
+    ref = _measured_step_reference(refs)
+    back = reference_from_record(reference_record(ref))
+    for s in np.linspace(ref.s_td - 0.05, ref.s_td + ref.step_length + 0.05, 23):
+        assert back.evaluate(s, ref.s_td + 0.01) == ref.evaluate(s, ref.s_td + 0.01)
+    old = reference_record(refs["slow"])
+    for key in ("v_jump", "v_jump_phase", "v_jump_width", "clamp_phase"):
+        old.pop(key)                      # records written before the impact term
+    assert reference_from_record(old).evaluate(0.1) == refs["slow"].evaluate(0.1)
+
+
+def test_step_fit_recovers_a_known_impact(refs):
+    """Synthetic step: a smooth series plus J·g(θ; θ_j, w) with θ_j on the sample grid."""
+    from orchestration.biped_walk import StepData, fit_step_reference
+    from controller.references import design_matrix, impact_saw
+    L, s_td, n = 0.5, -0.25, 600
+    theta = np.arange(n) / n
+    rng = np.random.default_rng(3)
+    coef = np.concatenate([[0.8], rng.normal(0, 0.05, 10) / np.repeat(np.arange(1, 6), 2)])
+    true_j, true_phase, true_width = 0.3, theta[12], 0.01
+    vx = design_matrix(theta, 5) @ coef + true_j * np.array(
+        [impact_saw(t, true_phase, true_width)[0] for t in theta])
+    y = 0.98 + 0.01 * np.cos(2 * np.pi * theta)
+    alpha = math.acos(-s_td / 1.0)
+    ref, rep = fit_step_reference(StepData(s_td + theta * L, y, vx, s_td, L, alpha, 1.0), 10)
+    assert ref.v_jump == pytest.approx(true_j, abs=1e-9)
+    assert ref.v_jump_phase == pytest.approx(true_phase, abs=1e-12)
+    assert ref.v_jump_width == true_width
+    assert rep["vx_fit_error_max"] < 1e-9
+    assert rep["y_fit_error_max"] < 1e-6      # the closing extrapolates the last sample
