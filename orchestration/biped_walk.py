@@ -349,6 +349,7 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
            "duration": float(d["time"][-1]), "steps": len(steps),
            "distance": float(d["plant.x"][-1] - d["plant.x"][0]),
            "step_speeds": [round(float(v), 4) for v in speeds],
+           "step_stance": [s["stance"] for s in steps],
            "stride_speeds": [round(float(v), 4) for v in strides],
            "step_lengths": [round(s["length"], 4) for s in steps],
            "step_durations": [round(s["duration"], 4) for s in steps],
@@ -375,11 +376,13 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
                        max_abs_h2=float(np.nanmax(np.abs(h2))),
                        median_abs_h1=float(np.nanmedian(np.abs(h1))),
                        median_abs_h2=float(np.nanmedian(np.abs(h2))))
+            out["by_stance"] = _errors_by_stance(w, speeds[skip_steps:],
+                                                 [st["stance"] for st in steps[skip_steps:]])
         u = np.concatenate([w["controller.u_left"], w["controller.u_right"]])
         out.update(max_u=float(np.max(u)), min_u=float(np.min(u)),
                    frac_u_at_bounds=float(np.mean((u >= 999.9) | (u <= -196.5))),
                    speed_mean_after_skip=float(np.mean(speeds[skip_steps:])))
-    if "actuator.power_stiffness_left" in d.dtype.names:
+    if _has_vsa_power(d):
         for kind in ("stiffness", "equilibrium"):
             p = np.abs(np.concatenate([d[f"actuator.power_{kind}_left"],
                                        d[f"actuator.power_{kind}_right"]]))
@@ -388,6 +391,31 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
             out[f"vsa_{kind}_power_mean"] = float(np.mean(p))
     if reference_report is not None:
         out["reference"] = reference_report
+    return out
+
+
+def _has_vsa_power(d) -> bool:
+    """The vsaUT-II actuator ran (the ideal one reports zero motor powers)."""
+    return "actuator.power_stiffness_left" in d.dtype.names and \
+        bool(np.any(d["actuator.power_stiffness_left"] != 0))
+
+
+def _errors_by_stance(w, speeds, stances) -> dict:
+    """The left/right asymmetry (Fig. 13): errors and inputs in single support on each leg
+    (from the plant's phase and stance leg), and the mean speed of each leg's steps."""
+    out = {}
+    for leg, name in ((LEFT, "left"), (RIGHT, "right")):
+        k = (w["plant.phase"] == 1) & (w["plant.stance_leg"] == leg)
+        if not np.any(k):
+            continue
+        h1, h2, u = w["controller.h1"][k], w["controller.h2"][k], w[f"controller.u_{name}"][k]
+        leg_speeds = [v for v, st in zip(speeds, stances) if st == name]
+        out[name] = {"max_abs_h1": float(np.nanmax(np.abs(h1))),
+                     "rms_h1": float(np.sqrt(np.nanmean(h1 ** 2))),
+                     "max_abs_h2": float(np.nanmax(np.abs(h2))),
+                     "rms_h2": float(np.sqrt(np.nanmean(h2 ** 2))),
+                     "rms_u": float(np.sqrt(np.mean(u ** 2))),
+                     "step_speed_mean": float(np.mean(leg_speeds)) if leg_speeds else math.nan}
     return out
 
 
@@ -401,9 +429,21 @@ def format_summary(name: str, s: dict) -> str:
                      f"{s['max_abs_h2']:.3f} m/s, median |h1| {s['median_abs_h1'] * 100:.2f} cm, "
                      f"median |h2| {s['median_abs_h2']:.3f} m/s, u in [{s['min_u']:.0f}, "
                      f"{s['max_u']:.0f}], {100 * s['frac_u_at_bounds']:.0f} % of samples at a bound")
+    for leg, e in s.get("by_stance", {}).items():
+        lines.append(f"  {leg} stance: steps at {e['step_speed_mean']:.3f} m/s, max |h1| "
+                     f"{e['max_abs_h1'] * 100:.2f} cm (rms {e['rms_h1'] * 100:.2f}), max |h2| "
+                     f"{e['max_abs_h2']:.3f} m/s (rms {e['rms_h2']:.3f}), rms u {e['rms_u']:.0f} N m/rad")
+    if s.get("last10_speed_mean") is not None:
+        lines.append(f"  last 10 steps: mean speed {s['last10_speed_mean']:.3f} m/s, stride-speed "
+                     f"variation {100 * s['last10_stride_variation']:.2f} %")
     lines.append(f"  max |hip power| {s['max_abs_hip_power']:.1f} W (electrical "
                  f"{s['max_abs_hip_power_elec']:.1f} W), max |hip torque| "
                  f"{s['max_abs_hip_torque']:.1f} N m")
+    for kind in ("stiffness", "equilibrium"):
+        if f"vsa_{kind}_power_max" in s:
+            lines.append(f"  VSA {kind} motors (electrical): mean {s[f'vsa_{kind}_power_mean']:.1f} W, "
+                         f"90th percentile {s[f'vsa_{kind}_power_p90']:.1f} W, "
+                         f"peak {s[f'vsa_{kind}_power_max']:.1f} W")
     if "reference" in s:
         r = s["reference"]
         lines.append(f"  reference: {r['harmonics']} harmonics, y fit error max "
@@ -468,8 +508,7 @@ def plot_figures(result: CosimResult, out_dir, prefix: str, title: str,
     fig, ax = plt.subplots(figsize=(9, 4))
     ax.plot(t, d["plant.hip_power"], lw=0.7, label="hip, mechanical τω")
     ax.plot(t, d["plant.hip_power_elec"], lw=0.7, label="hip, electrical Vi")
-    vsa = "actuator.power_stiffness_left" in d.dtype.names and \
-        np.any(d["actuator.power_stiffness_left"] != 0)
+    vsa = _has_vsa_power(d)
     if vsa:
         for leg in ("left", "right"):
             ax.plot(t, d[f"actuator.power_stiffness_{leg}"], lw=0.6,
