@@ -13,8 +13,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-
 from plant.biped import BipedSimulator, standing_state
 from plant.biped_model import BipedParams
 

@@ -130,12 +130,12 @@ def impact_saw(phi: float, phi_j: float, width: float) -> tuple[float, float]:
     for width 0); g(0) = g(1) when the drop lies inside the step."""
     if not 0.0 <= phi <= 1.0:
         phi = min(max(phi, 0.0), 1.0)
-        return phi - 0.5 - _ramp(phi, phi_j, width), 0.0
+        return phi - 0.5 - impact_ramp(phi, phi_j, width), 0.0
     in_drop = width > 0.0 and abs(phi - phi_j) < 0.5 * width
-    return phi - 0.5 - _ramp(phi, phi_j, width), 1.0 - (1.0 / width if in_drop else 0.0)
+    return phi - 0.5 - impact_ramp(phi, phi_j, width), 1.0 - (1.0 / width if in_drop else 0.0)
 
 
-def _ramp(phi, phi_j, width):
+def impact_ramp(phi, phi_j, width):
     if width <= 0.0:
         return np.where(phi >= phi_j, 1.0, 0.0) if isinstance(phi, np.ndarray) else float(phi >= phi_j)
     return np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0) if isinstance(phi, np.ndarray) \

@@ -21,14 +21,13 @@ from controller.biped_controller import (
     HIP_DS_MODES,
     INPUT_NAMES,
     LEFT,
-    OUTPUT_NAMES,
     RIGHT,
     BipedController,
     BipedControlParams,
     min_jerk,
     retraction,
 )
-from controller.references import FourierReference, _ramp, design_matrix, reference_record
+from controller.references import FourierReference, impact_ramp, design_matrix, reference_record
 from plant import biped_model as bm
 from plant.biped import BipedSimulator
 from plant.biped_model import BipedParams, leg_length
@@ -238,7 +237,7 @@ def _fit_with_jump(X, theta, f):
     best = None
     for width in IMPACT_WIDTHS:
         for theta_j in theta[theta < IMPACT_WINDOW]:
-            A = np.column_stack([X, theta - 0.5 - _ramp(theta, theta_j, width)])
+            A = np.column_stack([X, theta - 0.5 - impact_ramp(theta, theta_j, width)])
             sol = np.linalg.lstsq(A, f, rcond=None)[0]
             r = float(np.sum((A @ sol - f) ** 2))
             if best is None or r < best[0]:
@@ -266,7 +265,7 @@ def fit_step_reference(step: StepData, harmonics: int = 12, name: str = "biped")
     y_closed = step.y - y_jump * (theta - 0.5)
     cy = np.linalg.lstsq(X, y_closed, rcond=None)[0]
     cv, v_jump, theta_j, width = _fit_with_jump(X, theta, step.vx)
-    saw = theta - 0.5 - _ramp(theta, theta_j, width)
+    saw = theta - 0.5 - impact_ramp(theta, theta_j, width)
     fits = {"y": (X @ cy, y_closed, step.y), "vx": (X @ cv + v_jump * saw, step.vx, step.vx)}
     for key, (fit, target, raw) in fits.items():
         rep[f"{key}_fit_error_max"] = float(np.max(np.abs(fit - target)))
@@ -364,6 +363,8 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
                                          if len(strides) > 1 else math.nan)
     if len(speeds) >= 10:   # the issue's figures: over the last 10 steps (5 strides)
         out["last10_speed_mean"] = float(np.mean(speeds[-10:]))
+        out["last10_froude"] = out["last10_speed_mean"] / math.sqrt(BipedParams().g *
+                                                                    rest_leg_length())
         last = strides[-5:]
         out["last10_stride_variation"] = float(np.ptp(last) / np.mean(last))
     if len(steps) > skip_steps:
@@ -392,6 +393,13 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
     if reference_report is not None:
         out["reference"] = reference_report
     return out
+
+
+def rest_leg_length(params: BipedParams | None = None) -> float:
+    """Virtual-leg length L0 at the knee rest angle β0 (≈ 0.995 m): Fr = v/√(g L0), the
+    paper's convention (0.65 m/s ↔ Fr ≈ 0.21)."""
+    p = params or BipedParams()
+    return leg_length(p.beta0, p.lam1, p.lam2)
 
 
 def _has_vsa_power(d) -> bool:
@@ -434,8 +442,9 @@ def format_summary(name: str, s: dict) -> str:
                      f"{e['max_abs_h1'] * 100:.2f} cm (rms {e['rms_h1'] * 100:.2f}), max |h2| "
                      f"{e['max_abs_h2']:.3f} m/s (rms {e['rms_h2']:.3f}), rms u {e['rms_u']:.0f} N m/rad")
     if s.get("last10_speed_mean") is not None:
-        lines.append(f"  last 10 steps: mean speed {s['last10_speed_mean']:.3f} m/s, stride-speed "
-                     f"variation {100 * s['last10_stride_variation']:.2f} %")
+        lines.append(f"  last 10 steps: mean speed {s['last10_speed_mean']:.3f} m/s (Fr "
+                     f"{s['last10_froude']:.3f}), stride-speed variation "
+                     f"{100 * s['last10_stride_variation']:.2f} %")
     lines.append(f"  max |hip power| {s['max_abs_hip_power']:.1f} W (electrical "
                  f"{s['max_abs_hip_power_elec']:.1f} W), max |hip torque| "
                  f"{s['max_abs_hip_torque']:.1f} N m")
