@@ -338,7 +338,8 @@ def run_walk(reference: FourierReference, stop_time: float = WALK_STOP,
 def summarize(result: CosimResult, reference_report: dict | None = None,
               skip_steps: int = 2) -> dict:
     """Steps, speeds per step and per stride (two steps), errors and powers.
-    Errors/inputs are over the steps after the first ``skip_steps``."""
+    Errors, inputs, VSA powers and ``max_abs_hip_power_converged`` are over the steps after
+    the first ``skip_steps``; the other powers over the whole run."""
     d = result.data
     steps = step_table(d)
     speeds = np.array([s["speed_avg"] for s in steps])
@@ -379,17 +380,13 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
                        median_abs_h2=float(np.nanmedian(np.abs(h2))))
             out["by_stance"] = _errors_by_stance(w, speeds[skip_steps:],
                                                  [st["stance"] for st in steps[skip_steps:]])
+        out["max_abs_hip_power_converged"] = float(np.max(np.abs(w["plant.hip_power"])))
+        if _has_vsa_power(w):
+            out.update(_vsa_powers(w))
         u = np.concatenate([w["controller.u_left"], w["controller.u_right"]])
         out.update(max_u=float(np.max(u)), min_u=float(np.min(u)),
                    frac_u_at_bounds=float(np.mean((u >= 999.9) | (u <= -196.5))),
                    speed_mean_after_skip=float(np.mean(speeds[skip_steps:])))
-    if _has_vsa_power(d):
-        for kind in ("stiffness", "equilibrium"):
-            p = np.abs(np.concatenate([d[f"actuator.power_{kind}_left"],
-                                       d[f"actuator.power_{kind}_right"]]))
-            out[f"vsa_{kind}_power_max"] = float(np.max(p))
-            out[f"vsa_{kind}_power_p90"] = float(np.percentile(p, 90))
-            out[f"vsa_{kind}_power_mean"] = float(np.mean(p))
     if reference_report is not None:
         out["reference"] = reference_report
     return out
@@ -400,6 +397,19 @@ def rest_leg_length(params: BipedParams | None = None) -> float:
     paper's convention (0.65 m/s ↔ Fr ≈ 0.21)."""
     p = params or BipedParams()
     return leg_length(p.beta0, p.lam1, p.lam2)
+
+
+def _vsa_powers(w) -> dict:
+    """Electrical power of both knees' stiffness (pivot) and equilibrium motors: max, 90th
+    percentile and mean of |P| over the window ``w``."""
+    out = {}
+    for kind in ("stiffness", "equilibrium"):
+        p = np.abs(np.concatenate([w[f"actuator.power_{kind}_left"],
+                                   w[f"actuator.power_{kind}_right"]]))
+        out.update({f"vsa_{kind}_power_max": float(np.max(p)),
+                    f"vsa_{kind}_power_p90": float(np.percentile(p, 90)),
+                    f"vsa_{kind}_power_mean": float(np.mean(p))})
+    return out
 
 
 def _has_vsa_power(d) -> bool:
@@ -448,9 +458,11 @@ def format_summary(name: str, s: dict) -> str:
     lines.append(f"  max |hip power| {s['max_abs_hip_power']:.1f} W (electrical "
                  f"{s['max_abs_hip_power_elec']:.1f} W), max |hip torque| "
                  f"{s['max_abs_hip_torque']:.1f} N m")
+    if "max_abs_hip_power_converged" in s:
+        lines.append(f"  after step 2: max |hip power| {s['max_abs_hip_power_converged']:.1f} W")
     for kind in ("stiffness", "equilibrium"):
         if f"vsa_{kind}_power_max" in s:
-            lines.append(f"  VSA {kind} motors (electrical): mean {s[f'vsa_{kind}_power_mean']:.1f} W, "
+            lines.append(f"  after step 2, VSA {kind} motors (electrical): mean {s[f'vsa_{kind}_power_mean']:.1f} W, "
                          f"90th percentile {s[f'vsa_{kind}_power_p90']:.1f} W, "
                          f"peak {s[f'vsa_{kind}_power_max']:.1f} W")
     if "reference" in s:
@@ -599,11 +611,13 @@ def run_cosim(fmu_dir, control: BipedControlParams, reference=None, stop_time=WA
 # the law's stiffness changes around touch-down and the robot falls in its first step; with
 # a 150 rad/s servo allowed 20 A peaks (the RE 30's stall current is ≈ 39 A) it walks.
 VSA_WALK = {"pivot_bandwidth": 150.0, "m1_i_max": 20.0}
+# knee actuators of biped-walk (the passive walk has constant stiffness: always ideal)
+KNEE_ACTUATORS = {"vsa": VSA_WALK, "ideal": None}
 
 
 def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
                locate_events: bool = True, eps: float = WALK_CONTROL.eps,
-               reference_step: int = REFERENCE_STEP, vsa: bool = False) -> dict:
+               reference_step: int = REFERENCE_STEP, actuator: str = "vsa") -> dict:
     """``biped-passive`` or ``biped-walk`` on the FMUs (``fmu_dir``) or, with
     ``fmu_dir=None``, monolithic. The walk takes ``reference`` (a FourierReference) or fits
     one from a passive run of the same kind first. Writes results.csv, events.csv, figures,
@@ -612,18 +626,19 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     The master locates touch-downs and lift-offs (the contact gaps' zero crossings) and adds a
     communication point there, so the controller also samples at each contact onset;
     ``locate_events=False`` logs them at the 1 ms grid instead, as a fixed-rate robot
-    controller would see them.
+    controller would see them. ``actuator`` (a key of ``KNEE_ACTUATORS``) selects the walk's
+    knee actuators: the vsaUT-II model as in the paper, or ideal ones.
     """
     from .results import write_outputs
+    if actuator not in KNEE_ACTUATORS:
+        raise ValueError(f"actuator must be one of {sorted(KNEE_ACTUATORS)}, got {actuator!r}")
     out = Path(out_dir)
 
     def run(control, ref, t_end):
-        actuator = VSA_WALK if vsa and control.stiffness_control else None
+        vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
         if fmu_dir is None:
-            return run_monolithic(control, ref, t_end, locate_events=locate_events,
-                                  vsa=actuator)
-        return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events,
-                         vsa=actuator)
+            return run_monolithic(control, ref, t_end, locate_events=locate_events, vsa=vsa)
+        return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events, vsa=vsa)
 
     passive = run(PASSIVE_CONTROL, None, stop_time or PASSIVE_STOP) if (
         kind == "biped-passive" or reference is None) else None

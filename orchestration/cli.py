@@ -271,8 +271,11 @@ def add_biped_args(p: argparse.ArgumentParser):
     p.add_argument("--reference-step", type=int, default=None,
                    help="passive step the reference is fitted to (default 0: the first "
                         "full step, the paper's 'second step')")
-    p.add_argument("--vsa", action="store_true",
-                   help="biped-walk: vsaUT-II knee actuators (KneeActuator mode 1), not ideal")
+    p.add_argument("--actuator", choices=("vsa", "ideal"), default="vsa",
+                   help="biped-walk: knee actuators, vsaUT-II model as in the paper (default; "
+                        "KneeActuator mode 1) or ideal (mode 0)")
+    p.add_argument("--vsa", dest="actuator", action="store_const", const="vsa",
+                   help=argparse.SUPPRESS)   # the default since the vsaUT-II walk works
     p.add_argument("--eps", type=float, default=None,
                    help="biped-walk: height-control zone eps (m); default 0.2, paper 0.1")
     p.add_argument("--fmu-dir", type=Path, default=None)
@@ -295,7 +298,7 @@ def _biped(kind, args):
     if not eps >= 0 or step < 0:
         raise ParameterError(f"--eps must be >= 0 and --reference-step >= 0, got {eps}, {step}")
     summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference, not args.grid_events,
-                            eps, step, args.vsa)
+                            eps, step, args.actuator)
     print(json.dumps(summary, indent=1, default=float) if args.json else
           bw.format_summary(kind, summary) + f"\nwrote {out}/")
     return 0 if summary["stop_reason"] == "stop_time" else 3

@@ -152,3 +152,22 @@ def test_cli_biped_passive_monolithic(tmp_path, capsys):
     assert summary["steps"] >= 3 and summary["reference_fit"]["harmonics"] == 10
     for name in ("results.csv", "events.csv", "reference.json", "summary.json"):
         assert (tmp_path / name).stat().st_size > 100
+
+
+def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference):
+    """`biped-walk` (vsaUT-II knees by default) reads a reference file and reports the three
+    powers of Fig. 14 after the first steps."""
+    import json as _json
+
+    from controller.references import reference_record
+    from orchestration.cli import main
+    ref_file = tmp_path / "reference.json"
+    ref_file.write_text(_json.dumps(reference_record(reference[0])))
+    assert main(["biped-walk", "--monolithic", "--stop-time", "4.0", "--reference",
+                 str(ref_file), "--output", str(tmp_path / "walk"), "--json"]) == 0
+    s = _json.loads(capsys.readouterr().out)
+    assert s["steps"] >= 4 and not s["fell"]
+    for key in ("max_abs_hip_power_converged", "vsa_stiffness_power_p90",
+                "vsa_equilibrium_power_max"):
+        assert 0.0 < s[key] < 1000.0, key
+    assert {"left", "right"} <= set(s["by_stance"])
