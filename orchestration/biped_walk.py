@@ -554,11 +554,17 @@ def reference_json(reference: FourierReference | None) -> str:
     return "" if reference is None else json.dumps(reference_record(reference))
 
 
-def biped_system(control: BipedControlParams, state0, reference=None, stop_time=WALK_STOP,
-                 step: float = 1e-3, start: Start = PASSIVE_START, vsa: dict | None = None):
-    """The three-FMU system of the biped experiments (instance names of the contract);
-    ``vsa`` (VsaParams overrides) selects the vsaUT-II knee actuators (KneeActuator mode 1)."""
+def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STOP,
+                 step: float = 1e-3, start: Start = PASSIVE_START,
+                 params: BipedParams | None = None, vsa: dict | None = None):
+    """The three-FMU system of the biped experiments (instance names of the contract), the
+    plant started at ``vlo_start``; ``vsa`` (VsaParams overrides) selects the vsaUT-II knee
+    actuators (KneeActuator mode 1). Plant parameters other than the defaults are not
+    passed to the FMU."""
     from .system import system_from_dict
+    if params is not None and params != BipedParams():
+        raise ValueError("biped_system: the BipedPlant FMU runs the default BipedParams")
+    state0, _ = vlo_start(BipedParams(), control, start)
     zmax = control.zeta0 + control.u_max
     knees = [f"{v}_{leg}" for v in ("beta", "dbeta") for leg in ("left", "right")]
     connections = (
@@ -600,9 +606,7 @@ def run_cosim(fmu_dir, control: BipedControlParams, reference=None, stop_time=WA
     """A biped experiment on the three FMUs under the master (touch-downs and lift-offs
     located and logged)."""
     from .master import run
-    params = params or BipedParams()
-    state, _ = vlo_start(params, control, start)
-    system = biped_system(control, state, reference, stop_time, start=start, vsa=vsa)
+    system = biped_system(control, reference, stop_time, start=start, params=params, vsa=vsa)
     return run(system, fmu_dir, stop_time=stop_time, locate_events=locate_events)
 
 
@@ -621,7 +625,9 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     """``biped-passive`` or ``biped-walk`` on the FMUs (``fmu_dir``) or, with
     ``fmu_dir=None``, monolithic. The walk takes ``reference`` (a FourierReference) or fits
     one from a passive run of the same kind first. Writes results.csv, events.csv, figures,
-    reference.json (passive) and summary.json into ``out_dir``; returns the summary.
+    reference.json (passive), summary.json and system.json (the system co-simulated, or
+    mirrored by the monolithic run: ``vskwalk cosim`` / ``export-ssp`` take it) into
+    ``out_dir``; returns the summary.
 
     The master locates touch-downs and lift-offs (the contact gaps' zero crossings) and adds a
     communication point there, so the controller also samples at each contact onset;
@@ -636,6 +642,8 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
 
     def run(control, ref, t_end):
         vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
+        out.mkdir(parents=True, exist_ok=True)
+        biped_system(control, ref, t_end, vsa=vsa).to_json(out / "system.json")
         if fmu_dir is None:
             return run_monolithic(control, ref, t_end, locate_events=locate_events, vsa=vsa)
         return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events, vsa=vsa)

@@ -154,9 +154,9 @@ def test_cli_biped_passive_monolithic(tmp_path, capsys):
         assert (tmp_path / name).stat().st_size > 100
 
 
-def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference):
-    """`biped-walk` (vsaUT-II knees by default) reads a reference file and reports the three
-    powers of Fig. 14 after the first steps."""
+def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference, fmu_dir):
+    """`biped-walk` (vsaUT-II knees by default) reads a reference file, reports the three
+    powers of Fig. 14 after the first steps, and writes the system it mirrors."""
     import json as _json
 
     from controller.references import reference_record
@@ -171,3 +171,10 @@ def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference):
                 "vsa_equilibrium_power_max"):
         assert 0.0 < s[key] < 1000.0, key
     assert {"left", "right"} <= set(s["by_stance"])
+    from orchestration.system import load_system
+    system = load_system(tmp_path / "walk" / "system.json")
+    system.check_fmus(fmu_dir)            # names, causalities and types match the FMUs
+    params = system.component("actuator").parameters
+    assert params["mode"] == 1 and params["vsa_pivot_bandwidth"] == bw.VSA_WALK["pivot_bandwidth"]
+    assert reference_record(reference[0]) == _json.loads(
+        system.component("controller").parameters["reference"])
