@@ -47,6 +47,35 @@ PARAMETERS = [  # (name, unit, default, description, where)
     ("rtol", "1", 1e-8, "relative tolerance of the internal integrator", "s"),
     ("atol", "1", 1e-9, "absolute tolerance of the internal integrator", "s"),
 ]
+# model parameters (not start/solver settings) -> (group, field of BipedParams / ContactParams /
+# DcMotorParams)
+MODEL_PARAMETERS = {name: (where, name.removeprefix("contact_") if where == "c" else name)
+                    for name, _, _, _, where in PARAMETERS if where in ("p", "c", "m")}
+
+
+def params_from(values) -> BipedParams:
+    """The model parameters the FMU runs for parameter ``values`` (name -> value)."""
+    groups = {"p": {}, "c": {}, "m": {}}
+    for name, (where, key) in MODEL_PARAMETERS.items():
+        groups[where][key] = values[name]
+    return BipedParams(**groups["p"], contact=ContactParams(**groups["c"]),
+                       motor=DcMotorParams(**groups["m"]))
+
+
+def parameters_for(params: BipedParams) -> dict:
+    """FMU parameter values (those differing from the defaults) that make the FMU run
+    ``params``; ValueError if ``params`` differs in something the FMU does not expose."""
+    sources = {"p": params, "c": params.contact, "m": params.motor}
+    values = {name: getattr(sources[where], key) for name, (where, key) in MODEL_PARAMETERS.items()}
+    if params_from(values) != params:
+        raise ValueError("these BipedParams differ from the defaults in a field the BipedPlant "
+                         f"FMU does not expose (its parameters: {sorted(MODEL_PARAMETERS)})")
+    defaults = BipedParams()
+    default_sources = {"p": defaults, "c": defaults.contact, "m": defaults.motor}
+    return {name: float(v) for name, v in values.items()
+            if v != getattr(default_sources[MODEL_PARAMETERS[name][0]], MODEL_PARAMETERS[name][1])}
+
+
 INPUTS = [("zeta_left", "N.m/rad", _P.zeta0, "actual left knee stiffness"),
           ("zeta_right", "N.m/rad", _P.zeta0, "actual right knee stiffness"),
           ("beta_eq_left", "rad", _P.beta0, "actual left knee spring equilibrium angle"),
@@ -142,13 +171,7 @@ class BipedPlant(VskwalkSlave):
         self.sim.set_hip_torque(self.hip_torque_cmd)
 
     def _params(self) -> BipedParams:
-        groups = {"p": {}, "c": {}, "m": {}}
-        for name, _, _, _, where in PARAMETERS:
-            if where in groups:
-                key = name.removeprefix("contact_") if where == "c" else name
-                groups[where][key] = getattr(self, name)
-        return BipedParams(**groups["p"], contact=ContactParams(**groups["c"]),
-                           motor=DcMotorParams(**groups["m"]))
+        return params_from({name: getattr(self, name) for name in MODEL_PARAMETERS})
 
     def _publish(self):
         for name, value in self.sim.outputs().items():

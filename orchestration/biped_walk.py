@@ -559,12 +559,13 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
                  params: BipedParams | None = None, vsa: dict | None = None):
     """The three-FMU system of the biped experiments (instance names of the contract), the
     plant started at ``vlo_start``; ``vsa`` (VsaParams overrides) selects the vsaUT-II knee
-    actuators (KneeActuator mode 1). Plant parameters other than the defaults are not
-    passed to the FMU."""
+    actuators (KneeActuator mode 1); ``params`` other than the defaults become BipedPlant
+    parameters."""
+    from fmus.biped_plant import parameters_for
+
     from .system import system_from_dict
-    if params is not None and params != BipedParams():
-        raise ValueError("biped_system: the BipedPlant FMU runs the default BipedParams")
-    state0, _ = vlo_start(BipedParams(), control, start)
+    params = params or BipedParams()
+    state0, _ = vlo_start(params, control, start)
     zmax = control.zeta0 + control.u_max
     knees = [f"{v}_{leg}" for v in ("beta", "dbeta") for leg in ("left", "right")]
     connections = (
@@ -591,7 +592,7 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
                 "beta_eq_cmd_left": control.beta0, "beta_eq_cmd_right": control.beta0,
                 **{f"vsa_{k}": v for k, v in (vsa or {}).items()}}},
             {"name": "plant", "fmu": "BipedPlant.fmu", "parameters": {
-                "state0": json.dumps([float(v) for v in state0]),
+                "state0": json.dumps([float(v) for v in state0]), **parameters_for(params),
                 "rtol": SIM_OPTIONS["rtol"], "atol": SIM_OPTIONS["atol"]}}],
         "connections": connections,
         "events": [{"instance": e.instance, "variable": e.variable, "direction": e.direction}

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from plant.biped import BipedSimulator
+from plant.biped_model import BipedParams
 from tests.fmu_host import Instance
 
 STATE = ["x", "y", "vx", "vy", "theta_left", "theta_right", "beta_left", "beta_right"]
@@ -93,3 +94,19 @@ def test_biped_stands_on_its_knee_actuators_under_the_master(fmu_dir, mode):
     assert np.max(np.abs(zeta - 196.6)) < (1e-9 if mode == 0 else 5.0)
     if mode == 1:
         assert np.max(np.abs(result["actuator.power_equilibrium_left"])) > 0.0
+
+
+def test_parameters_for_round_trips_model_parameters():
+    """BipedParams -> FMU parameter values -> the BipedParams the FMU runs."""
+    from fmus.biped_plant import MODEL_PARAMETERS, params_from, parameters_for
+    from plant.contact import ContactParams
+    assert parameters_for(BipedParams()) == {}
+    params = BipedParams(b_knee=1.0, m_lower=0.8, contact=ContactParams(k=1e6))
+    values = parameters_for(params)
+    assert values == {"b_knee": 1.0, "m_lower": 0.8, "contact_k": 1e6}
+    defaults = BipedParams()
+    full = {name: getattr({"p": defaults, "c": defaults.contact, "m": defaults.motor}[w], k)
+            for name, (w, k) in MODEL_PARAMETERS.items()}
+    assert params_from({**full, **values}) == params
+    with pytest.raises(ValueError, match="does not expose"):
+        parameters_for(BipedParams(beta_max=3.0))

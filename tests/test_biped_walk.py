@@ -127,6 +127,17 @@ def test_passive_cosimulation_equals_the_monolithic_run(fmu_dir, locate):
         assert 0 <= first - touchdowns[0] <= 1e-3 + 1e-12     # logged at the grid
 
 
+def test_cosimulation_with_other_plant_parameters_equals_the_monolithic_run(fmu_dir):
+    """Non-default BipedParams reach the BipedPlant FMU as parameters."""
+    from plant.biped_model import BipedParams
+    params, T = BipedParams(b_knee=1.0), 0.4
+    co = bw.run_cosim(fmu_dir, bw.PASSIVE_CONTROL, stop_time=T, params=params)
+    mono = bw.run_passive(stop_time=T, params=params)
+    assert_cosim_equals_monolithic(co, mono)
+    default = bw.run_passive(stop_time=T)
+    assert np.max(np.abs(default["plant.beta_left"] - mono["plant.beta_left"])) > 1e-6
+
+
 @pytest.mark.parametrize("vsa", [None, bw.VSA_WALK], ids=["ideal", "vsaUT-II"])
 def test_walk_cosimulation_equals_the_monolithic_run(fmu_dir, reference, vsa):
     """The stiffness-controlled walk through two touch-downs (≈ 1 s), both knee actuators."""
