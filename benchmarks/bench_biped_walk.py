@@ -1,6 +1,6 @@
 """The biped walk (Sec. VII): what co-simulation costs against the monolithic mirror. Printed.
 
-For the stiffness-controlled walk (WALK_STOP s simulated, 1 ms, touch-downs and lift-offs
+For the stiffness-controlled walk (STOP_TIME s simulated, default 10 s; 1 ms, touch-downs and lift-offs
 located), with ideal and with vsaUT-II knee actuators: wall time of the three FMUs under
 the master (FMU kernels compiled with numba, as the CLI runs them) and of the monolithic
 mirror (orchestration.monolithic.BipedLoop) in the same process, their ratio, the real-time

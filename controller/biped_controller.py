@@ -189,8 +189,10 @@ class BipedController:
         swing-minus-stance hip angle θ_lo (for starts mid-swing, e.g. at VLO)."""
         self.phase, self.stance, self.leading = PHASE_SS, stance, -1
         self.alpha_lo, self.theta_lo, self.c_last = alpha_lo, theta_lo, c_stance
+        self.s_footfall = math.nan
 
     def _initialise(self, v):
+        self.s_footfall = math.nan
         cl, cr = bool(v["contact_left"]), bool(v["contact_right"])
         if cl and cr:
             tr = LEFT if v["c_left"] <= v["c_right"] else RIGHT

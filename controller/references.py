@@ -129,13 +129,17 @@ def impact_saw(phi: float, phi_j: float, width: float) -> tuple[float, float]:
     in [0, 1]: slope 1 except a drop by 1 over [φ_j − width/2, φ_j + width/2] (a jump at φ_j
     for width 0); g(0) = g(1) when the drop lies inside the step."""
     if not 0.0 <= phi <= 1.0:
-        phi = min(max(phi, 0.0), 1.0)
-        return phi - 0.5 - impact_ramp(phi, phi_j, width), 0.0
+        return impact_shape(min(max(phi, 0.0), 1.0), phi_j, width), 0.0
     in_drop = width > 0.0 and abs(phi - phi_j) < 0.5 * width
-    return phi - 0.5 - impact_ramp(phi, phi_j, width), 1.0 - (1.0 / width if in_drop else 0.0)
+    return impact_shape(phi, phi_j, width), 1.0 - (1.0 / width if in_drop else 0.0)
 
 
-def impact_ramp(phi, phi_j, width):
+def impact_shape(phi, phi_j: float, width: float):
+    """g(φ) = φ − ½ − ramp((φ − φ_j)/width + ½) for φ in [0, 1] (scalar or array)."""
+    return phi - 0.5 - _impact_ramp(phi, phi_j, width)
+
+
+def _impact_ramp(phi, phi_j, width):
     if width <= 0.0:
         return np.where(phi >= phi_j, 1.0, 0.0) if isinstance(phi, np.ndarray) else float(phi >= phi_j)
     return np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0) if isinstance(phi, np.ndarray) \
@@ -148,6 +152,10 @@ def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReferenc
         return a
     if w >= 1.0:
         return b
+    impact = lambda r: (r.v_jump_phase, r.v_jump_width, r.clamp_phase)   # noqa: E731
+    if impact(a) != impact(b):
+        raise ValueError(f"blend: references {a.name!r} and {b.name!r} differ in the impact "
+                         f"term's phase, width or clamping: {impact(a)} vs {impact(b)}")
     n = max(len(a.y_coef), len(b.y_coef))
     pad = lambda c: np.pad(c, (0, n - len(c)))  # noqa: E731
     mix = lambda p, q: (1 - w) * p + w * q      # noqa: E731

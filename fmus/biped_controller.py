@@ -45,6 +45,19 @@ INTEGERS = [("ctrl_phase", "phase", "phase seen by the controller: 1 SS, 2 DS, 3
             ("steps", "steps", "touch-downs counted")]
 
 
+
+def published_outputs(out) -> dict:
+    """The FMU's outputs for a ``BipedControlOutput``: undefined values (NaN: no reference,
+    no hip reference in DS) are published as 0."""
+    values = {}
+    for name, field, _, _ in COMMANDS:
+        value = float(getattr(out, field))
+        values[name] = value if math.isfinite(value) else 0.0
+    for name, field, _ in INTEGERS:
+        values[name] = int(getattr(out, field))
+    return values
+
+
 class BipedController(SampledControllerSlave):
     """Controller of the 4-link biped (Roozing & Carloni Sec. VI, Fig. 9)."""
 
@@ -91,11 +104,8 @@ class BipedController(SampledControllerSlave):
         return {name: getattr(self, name) for name in INPUT_NAMES}
 
     def publish(self, out):
-        for name, field, _, _ in COMMANDS:
-            value = float(getattr(out, field))
-            setattr(self, name, value if math.isfinite(value) else 0.0)
-        for name, field, _ in INTEGERS:
-            setattr(self, name, int(getattr(out, field)))
+        for name, value in published_outputs(out).items():
+            setattr(self, name, value)
 
     def _params(self) -> BipedControlParams:
         return BipedControlParams(kp_hip=self.kp_hip, kd_hip=self.kd_hip, mu=self.mu, eps=self.eps,

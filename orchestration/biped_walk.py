@@ -27,7 +27,8 @@ from controller.biped_controller import (
     min_jerk,
     retraction,
 )
-from controller.references import FourierReference, impact_ramp, design_matrix, reference_record
+from controller.references import FourierReference, design_matrix, impact_shape, reference_record
+from controller.stiffness_law import REGIME_OFF
 from plant import biped_model as bm
 from plant.biped import BipedSimulator
 from plant.biped_model import BipedParams, leg_length
@@ -35,7 +36,7 @@ from plant.ideal_actuator import IdealActuatorParams, IdealKneeActuator
 from plant.vsa import VsaKneeActuator, VsaParams
 
 from .monolithic import BipedLoop, run_located
-from .results import CosimResult, EventRecord
+from .results import CosimResult
 from .system import EventSpec
 
 PASSIVE_STOP = 8.0
@@ -133,25 +134,19 @@ def run_biped(sim: BipedSimulator, controller: BipedController, stop_time: float
 
 
 # --- gait events from the plant outputs ---------------------------------------------------
-def gait_events(data) -> list[EventRecord]:
-    """Touch-downs, lift-offs (contact booleans switching) and VLOs (x − c_stance changing
-    sign in single support, the time interpolated linearly) on the recorded grid."""
+def vlo_times(data) -> list[tuple[float, str]]:
+    """VLOs (x − c_stance changing sign in single support, the time interpolated linearly)
+    on the recorded points: (time, "vlo_left" | "vlo_right")."""
     t = data["time"]
-    ev = []
-    for leg in ("left", "right"):
-        c = data[f"plant.contact_{leg}"].astype(int)
-        for i in np.flatnonzero(np.diff(c)) + 1:
-            ev.append(EventRecord(float(t[i]), "plant", f"touchdown_{leg}" if c[i] else
-                                  f"liftoff_{leg}", 1 if c[i] else -1, 0, 0))
     ss = data["plant.phase"] == 1
     st = data["plant.stance_leg"]
     cst = np.where(st == 0, data["plant.c_left"], data["plant.c_right"])
     d = data["plant.x"] - cst
+    out = []
     for i in np.flatnonzero(ss[:-1] & ss[1:] & (st[:-1] == st[1:]) & (d[:-1] < 0) & (d[1:] >= 0)):
         te = t[i] + (t[i + 1] - t[i]) * (-d[i]) / (d[i + 1] - d[i])
-        ev.append(EventRecord(float(te), "plant", f"vlo_{('left', 'right')[st[i]]}", 1, 0, 0))
-    ev.sort(key=lambda e: e.time)
-    return ev
+        out.append((float(te), f"vlo_{('left', 'right')[st[i]]}"))
+    return out
 
 
 def footfalls(data, min_air: float = 0.1):
@@ -172,10 +167,6 @@ def footfalls(data, min_air: float = 0.1):
                 out.append((float(t[i]), leg, float(data[f"plant.c_{name}"][i])))
     out.sort()
     return out
-
-
-def vlo_times(data):
-    return [(e.time, e.indicator) for e in gait_events(data) if e.indicator.startswith("vlo")]
 
 
 def step_table(data) -> list[dict]:
@@ -211,9 +202,10 @@ class StepData:
     L_td: float
 
 
-def extract_step(data, index: int = 1) -> StepData:
-    """Samples (s, y, ẋ) of step ``index`` (0-based; 1 = the paper's second step), s = x −
-    c_last from its footfall to the next one."""
+def extract_step(data, index: int) -> StepData:
+    """Samples (s, y, ẋ) of step ``index`` (0-based from the first footfall; 0 = the first
+    full step, the paper's "second step" of a run started at VLO), s = x − c_last from its
+    footfall to the next one."""
     ff = footfalls(data)
     (t0, leg, c0), (t1, _, c1) = ff[index], ff[index + 1]
     t = data["time"]
@@ -237,7 +229,7 @@ def _fit_with_jump(X, theta, f):
     best = None
     for width in IMPACT_WIDTHS:
         for theta_j in theta[theta < IMPACT_WINDOW]:
-            A = np.column_stack([X, theta - 0.5 - impact_ramp(theta, theta_j, width)])
+            A = np.column_stack([X, impact_shape(theta, theta_j, width)])
             sol = np.linalg.lstsq(A, f, rcond=None)[0]
             r = float(np.sum((A @ sol - f) ** 2))
             if best is None or r < best[0]:
@@ -250,11 +242,12 @@ def fit_step_reference(step: StepData, harmonics: int = 12, name: str = "biped")
     """Fourier reference of one (non-periodic) step in θ = (s − s_td)/L_g ∈ [0, 1), by least
     squares. Height: closed by removing the linear trend that joins its end to its start,
     f_p(θ) = f(θ) − Δf (θ − ½), Δf = f(end) − f(start) (the mean is kept): y is continuous
-    at touch-down, so the reference is periodic. Speed: ẋ drops within ≈ 15 ms of the
-    footfall (the impact), which a periodic series can only smear over both sides of it; a
-    sawtooth J (((θ − θ_j) mod 1) − ½) is fitted with the series, θ_j the sample in the
-    step's first ``IMPACT_WINDOW`` that leaves the least residual, so ẋ* drops by J there
-    (``FourierReference.v_jump``; the phase is clamped to the step). Returns (reference,
+    at touch-down, so the reference is periodic. Speed: ẋ drops within ≈ 7 ms of the
+    footfall (the impact), which a periodic series can only smear over both sides of it;
+    J·g(θ; θ_j, w) (``controller.references.impact_shape``: slope 1, a drop by 1 over the
+    width w around θ_j) is fitted with the series, (θ_j, w) the sample of the step's first
+    ``IMPACT_WINDOW`` and the width of ``IMPACT_WIDTHS`` that leave the least residual, so
+    ẋ* drops by J there (``FourierReference.v_jump``; the phase is clamped to the step). Returns (reference,
     report): the series' error against the data it fits and against the raw step."""
     theta = (step.s - step.s_td) / step.step_length
     rep = {"harmonics": harmonics, "samples": len(theta)}
@@ -265,7 +258,7 @@ def fit_step_reference(step: StepData, harmonics: int = 12, name: str = "biped")
     y_closed = step.y - y_jump * (theta - 0.5)
     cy = np.linalg.lstsq(X, y_closed, rcond=None)[0]
     cv, v_jump, theta_j, width = _fit_with_jump(X, theta, step.vx)
-    saw = theta - 0.5 - impact_ramp(theta, theta_j, width)
+    saw = impact_shape(theta, theta_j, width)
     fits = {"y": (X @ cy, y_closed, step.y), "vx": (X @ cv + v_jump * saw, step.vx, step.vx)}
     for key, (fit, target, raw) in fits.items():
         rep[f"{key}_fit_error_max"] = float(np.max(np.abs(fit - target)))
@@ -335,6 +328,9 @@ def run_walk(reference: FourierReference, stop_time: float = WALK_STOP,
 
 
 # --- summaries ----------------------------------------------------------------------------
+U_BOUNDS = (-BipedControlParams().zeta0, BipedControlParams().u_max)   # the law's u range
+
+
 def summarize(result: CosimResult, reference_report: dict | None = None,
               skip_steps: int = 2) -> dict:
     """Steps, speeds per step and per stride (two steps), errors and powers.
@@ -346,6 +342,7 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
     strides = (speeds[: len(speeds) // 2 * 2].reshape(-1, 2).mean(axis=1)
                if len(speeds) >= 2 else np.array([]))
     out = {"stop_reason": result.stop_reason, "fell": result.stop_reason != "stop_time",
+           "skip_steps": skip_steps,
            "duration": float(d["time"][-1]), "steps": len(steps),
            "distance": float(d["plant.x"][-1] - d["plant.x"][0]),
            "step_speeds": [round(float(v), 4) for v in speeds],
@@ -366,14 +363,14 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
         out["last10_speed_mean"] = float(np.mean(speeds[-10:]))
         out["last10_froude"] = out["last10_speed_mean"] / math.sqrt(BipedParams().g *
                                                                     rest_leg_length())
-        last = strides[-5:]
+        last = speeds[-10:].reshape(5, 2).mean(axis=1)   # the 5 strides of those 10 steps
         out["last10_stride_variation"] = float(np.ptp(last) / np.mean(last))
     if len(steps) > skip_steps:
         t0 = steps[skip_steps]["t_start"]
         t1 = steps[-1]["t_end"]
         w = d[(d["time"] >= t0) & (d["time"] <= t1)]
         h1, h2 = w["controller.h1"], w["controller.h2"]
-        if np.any(np.isfinite(h1)):
+        if _stiffness_law_ran(w):
             out.update(max_abs_h1=float(np.nanmax(np.abs(h1))),
                        max_abs_h2=float(np.nanmax(np.abs(h2))),
                        median_abs_h1=float(np.nanmedian(np.abs(h1))),
@@ -385,7 +382,8 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
             out.update(_vsa_powers(w))
         u = np.concatenate([w["controller.u_left"], w["controller.u_right"]])
         out.update(max_u=float(np.max(u)), min_u=float(np.min(u)),
-                   frac_u_at_bounds=float(np.mean((u >= 999.9) | (u <= -196.5))),
+                   frac_u_at_bounds=float(np.mean((u >= U_BOUNDS[1] - 0.1) |
+                                                  (u <= U_BOUNDS[0] + 0.1))),
                    speed_mean_after_skip=float(np.mean(speeds[skip_steps:])))
     if reference_report is not None:
         out["reference"] = reference_report
@@ -397,6 +395,12 @@ def rest_leg_length(params: BipedParams | None = None) -> float:
     paper's convention (0.65 m/s ↔ Fr ≈ 0.21)."""
     p = params or BipedParams()
     return leg_length(p.beta0, p.lam1, p.lam2)
+
+
+def _stiffness_law_ran(d) -> bool:
+    """The knee-stiffness law acted (a walk, not the constant-stiffness passive run: there
+    the regime is "off" throughout and h1, h2 are undefined, published as 0)."""
+    return bool(np.any(d["controller.regime"] != REGIME_OFF))
 
 
 def _vsa_powers(w) -> dict:
@@ -438,12 +442,13 @@ def _errors_by_stance(w, speeds, stances) -> dict:
 
 
 def format_summary(name: str, s: dict) -> str:
+    k = s["skip_steps"]
     lines = [f"{name}: {s['steps']} steps in {s['duration']:.2f} s, stop: {s['stop_reason']}, "
              f"distance {s['distance']:.2f} m"]
     lines.append("  step speeds (m/s): " + " ".join(f"{v:.3f}" for v in s["step_speeds"]))
     lines.append("  stride speeds:     " + " ".join(f"{v:.3f}" for v in s["stride_speeds"]))
     if "max_abs_h1" in s:
-        lines.append(f"  after step {2}: max |h1| {s['max_abs_h1'] * 100:.2f} cm, max |h2| "
+        lines.append(f"  after step {k}: max |h1| {s['max_abs_h1'] * 100:.2f} cm, max |h2| "
                      f"{s['max_abs_h2']:.3f} m/s, median |h1| {s['median_abs_h1'] * 100:.2f} cm, "
                      f"median |h2| {s['median_abs_h2']:.3f} m/s, u in [{s['min_u']:.0f}, "
                      f"{s['max_u']:.0f}], {100 * s['frac_u_at_bounds']:.0f} % of samples at a bound")
@@ -459,10 +464,10 @@ def format_summary(name: str, s: dict) -> str:
                  f"{s['max_abs_hip_power_elec']:.1f} W), max |hip torque| "
                  f"{s['max_abs_hip_torque']:.1f} N m")
     if "max_abs_hip_power_converged" in s:
-        lines.append(f"  after step 2: max |hip power| {s['max_abs_hip_power_converged']:.1f} W")
+        lines.append(f"  after step {k}: max |hip power| {s['max_abs_hip_power_converged']:.1f} W")
     for kind in ("stiffness", "equilibrium"):
         if f"vsa_{kind}_power_max" in s:
-            lines.append(f"  after step 2, VSA {kind} motors (electrical): mean {s[f'vsa_{kind}_power_mean']:.1f} W, "
+            lines.append(f"  after step {k}, VSA {kind} motors (electrical): mean {s[f'vsa_{kind}_power_mean']:.1f} W, "
                          f"90th percentile {s[f'vsa_{kind}_power_p90']:.1f} W, "
                          f"peak {s[f'vsa_{kind}_power_max']:.1f} W")
     if "reference" in s:
@@ -506,7 +511,7 @@ def plot_figures(result: CosimResult, out_dir, prefix: str, title: str,
     fig.tight_layout()
     fig.savefig(paths[0], dpi=120)
     plt.close(fig)
-    if np.any(np.isfinite(d["controller.h1"])):
+    if _stiffness_law_ran(d):
         paths.append(out_dir / f"{prefix}_inputs_errors.png")
         fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
         axes[0].plot(t, d["controller.u_left"], lw=0.7, label="u_l")
@@ -542,7 +547,8 @@ def plot_figures(result: CosimResult, out_dir, prefix: str, title: str,
     _vlo_lines(ax, result)
     ax.grid(alpha=0.3)
     fig.suptitle("Fig. 14 analogue: hip and VSA (electrical) power" if vsa else
-                 "Fig. 14 analogue: hip power (VSA power needs the vsaUT-II model: --vsa)")
+                 "Fig. 14 analogue: hip power (VSA power needs the vsaUT-II model: "
+                 "--actuator vsa)")
     fig.tight_layout()
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
@@ -565,6 +571,7 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
 
     from .system import system_from_dict
     params = params or BipedParams()
+    _check_controller_fmu_takes(control)
     state0, _ = vlo_start(params, control, start)
     zmax = control.zeta0 + control.u_max
     knees = [f"{v}_{leg}" for v in ("beta", "dbeta") for leg in ("left", "right")]
@@ -599,6 +606,21 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
                    for e in BIPED_EVENTS],
         "ordering": ["controller", "actuator", "plant"], "algorithm": "gauss-seidel",
         "step": step, "stop_time": stop_time})
+
+
+# BipedControlParams fields the BipedController FMU has parameters for
+CONTROLLER_FMU_FIELDS = ("stiffness_control", "mu", "eps", "hip_in_ds", "kp_hip", "kd_hip", "zeta0")
+
+
+def _check_controller_fmu_takes(control: BipedControlParams) -> None:
+    exposed = dataclasses.replace(BipedControlParams(), **{
+        f: getattr(control, f) for f in CONTROLLER_FMU_FIELDS})
+    if exposed != control:
+        differ = [f.name for f in dataclasses.fields(control)
+                  if getattr(control, f.name) != getattr(exposed, f.name)]
+        raise ValueError(f"BipedControlParams fields {differ} differ from the defaults but the "
+                         f"BipedController FMU has no parameters for them (it takes "
+                         f"{list(CONTROLLER_FMU_FIELDS)})")
 
 
 def run_cosim(fmu_dir, control: BipedControlParams, reference=None, stop_time=WALK_STOP,
@@ -649,7 +671,8 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
             return run_monolithic(control, ref, t_end, locate_events=locate_events, vsa=vsa)
         return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events, vsa=vsa)
 
-    passive = run(PASSIVE_CONTROL, None, stop_time or PASSIVE_STOP) if (
+    passive_stop = (stop_time or PASSIVE_STOP) if kind == "biped-passive" else PASSIVE_STOP
+    passive = run(PASSIVE_CONTROL, None, passive_stop) if (
         kind == "biped-passive" or reference is None) else None
     report = None
     if passive is not None:

@@ -15,8 +15,8 @@ from typing import Optional
 
 import numpy as np
 
-from controller.biped_controller import OUTPUT_NAMES as BIPED_OUTPUTS
 from controller.gait_controller import StiffnessController
+from fmus.biped_controller import published_outputs
 from plant.ideal_actuator import clipped_stiffness
 from plant.sslip import SslipSimulator
 
@@ -99,7 +99,8 @@ class BipedLoop:
     actuator, plant): the controller samples the plant at the step start and holds its
     commands; the actuator steps with the knee state at the step start and the plant takes
     the actuator's outputs at the step end (the commands themselves for the ideal actuator,
-    which feeds them through; the pivot and equilibrium state for the vsaUT-II model)."""
+    which feeds them through; the pivot and equilibrium state for the vsaUT-II model). The
+    controller's columns are the FMU's (``published_outputs``)."""
 
     ACTUATOR_COLUMNS = ("zeta", "beta_eq", "power_stiffness", "power_equilibrium")
 
@@ -110,7 +111,7 @@ class BipedLoop:
 
     @property
     def running(self) -> bool:
-        return self.sim.outputs()["phase"] != 4     # the plant FMU terminates on a fall
+        return self.point()["plant.phase"] != 4     # the plant FMU terminates on a fall
 
     @property
     def time(self) -> float:
@@ -141,7 +142,7 @@ class BipedLoop:
             values.update({f"actuator.{name}_{leg}": float(actuator[name][i])
                            for name in self.ACTUATOR_COLUMNS
                            for i, leg in enumerate(("left", "right"))})
-            values.update({f"controller.{n}": getattr(control, n) for n in BIPED_OUTPUTS})
+            values.update({f"controller.{n}": v for n, v in published_outputs(control).items()})
             self._point = values
         return self._point
 
@@ -184,7 +185,9 @@ def run_located(loop, stop_time: float, step: float, events, locate_events: bool
     point at the right end of its final bracket, or (``locate_events=False``) logged at the
     grid. ``loop`` provides ``point()`` (outputs at the current point, keyed
     ``instance.variable``), ``step(time, h)``, ``snapshot()``, ``restore(snap)``,
-    ``running`` and ``time``."""
+    ``running`` and ``time``. A step that ends the loop's run (a fall) stops it as the
+    master stops at an FMU's Discard + terminated: that step is not recorded and the failure
+    time is the step's start."""
     watches = [Watch(spec) for spec in events]
     keys = [f"{w.name}.{w.variable}" for w in watches]
     columns = list(loop.point())
@@ -198,10 +201,15 @@ def run_located(loop, stop_time: float, step: float, events, locate_events: bool
         p = loop.point()
         rows.append((t, *(p[c] for c in columns)))
 
+    def co_step(time, h):
+        loop.step(time, h)
+        if not loop.running:
+            raise _Terminated(time)
+
     def advance_to(time, end):
         snap = loop.snapshot()
         before = values()
-        loop.step(time, end - time)
+        co_step(time, end - time)
         after = values()
         if not locate_events:
             log.extend(Bracket(time, end, before, after, watches, event_tol).events(0, 0))
@@ -214,12 +222,12 @@ def run_located(loop, stop_time: float, step: float, events, locate_events: bool
         while bracket.b - bracket.a >= event_tol:
             trial = bracket.next_trial()
             loop.restore(snap)
-            loop.step(time, trial - time)
+            co_step(time, trial - time)
             iterations, rollbacks = iterations + 1, rollbacks + 1
             at_right_end = bracket.update(trial, values())
         if not at_right_end:
             loop.restore(snap)
-            loop.step(time, bracket.b - time)
+            co_step(time, bracket.b - time)
             rollbacks += 1
         log.extend(bracket.events(iterations, rollbacks))
         return bracket.b
@@ -227,20 +235,23 @@ def run_located(loop, stop_time: float, step: float, events, locate_events: bool
     steps = max(1, math.ceil(stop_time / step - 1e-9))
     time = 0.0
     record(time)
-    stop_reason = "stop_time"
     try:
         for k in range(1, steps + 1):
             grid_time = stop_time if k == steps else k * step
-            while time < grid_time and stop_reason == "stop_time":
+            while time < grid_time:
                 time = advance_to(time, grid_time)
                 record(time)
-                if not loop.running:
-                    stop_reason = "terminated"
-            if stop_reason != "stop_time":
-                break
+    except _Terminated as stop:
+        return _result(columns, rows, log, "terminated", stop.time)
     except RuntimeError as exc:     # integration failure: keep what was recorded
-        return _result(columns, rows, log, "error", loop.time, str(exc))
-    return _result(columns, rows, log, stop_reason, loop.time)
+        return _result(columns, rows, log, "error", time, str(exc))
+    return _result(columns, rows, log, "stop_time", loop.time)
+
+
+class _Terminated(Exception):
+    def __init__(self, time: float):
+        super().__init__(f"terminated in the step from t = {time!r} s")
+        self.time = time
 
 
 def _result(columns, rows, log, stop_reason, time, message=None) -> CosimResult:

@@ -110,6 +110,19 @@ def test_phase_detection_latching_and_flight_continuity():
     assert out.s == pytest.approx(0.55 - 0.8)             # phase measured from the new foot
 
 
+def test_footfall_phase_is_latched_at_touch_down_and_cleared_by_a_bounce():
+    c = passive()
+    c.start_single_support(RIGHT, 74 * DEG, -28 * DEG, 0.3)
+    assert math.isnan(c.s_footfall)
+    c.update(sensors(alpha_l=60 * DEG, alpha_r=99 * DEG, cl=False, cr=True, c_l=-0.2, x=0.5))
+    c.update(sensors(alpha_l=72 * DEG, alpha_r=99 * DEG, cl=True, cr=True, c_l=0.8, x=0.55))
+    assert c.s_footfall == pytest.approx(0.55 - 0.8)      # x − c_new at the touch-down
+    c.update(sensors(alpha_l=72 * DEG, alpha_r=99 * DEG, cl=False, cr=True, c_l=0.8, x=0.56))
+    assert math.isnan(c.s_footfall) and c.c_last == 0.3   # the leading foot bounced off
+    c.start_single_support(LEFT, 74 * DEG, -28 * DEG, 0.8)
+    assert math.isnan(c.s_footfall)
+
+
 def test_swing_commands_and_hip_sign():
     cp = BipedControlParams(stiffness_control=False)
     c = BipedController(cp)

@@ -1,6 +1,7 @@
 """System tests of the biped experiments (monolithic, h = 1 ms): passive walk (Fig. 11),
 reference fit, stiffness-controlled walk (Figs. 12–14). About 15 s."""
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -53,15 +54,23 @@ def test_reference_fit_error_reported(reference):
     for key in ("y_fit_error_max", "vx_fit_error_max", "y_raw_error_max", "vx_raw_error_max",
                 "y_closing_jump", "vx_impact_jump", "vx_impact_phase", "vx_impact_width"):
         assert math.isfinite(rep[key])
-    # measured: y 0.6 mm, ẋ 0.066 m/s; without the impact term ẋ's error is 0.13 m/s
+    # measured: y 0.78 mm, ẋ 0.066 m/s; without the impact term ẋ's error is 0.13 m/s
     assert rep["y_fit_error_max"] < 1e-3
     assert rep["vx_fit_error_max"] < 0.1
     assert 0.45 < ref.step_length < 0.6
     # the impact: ẋ drops by ≈ 0.23 m/s within the first 10 % of the step
     assert 0.1 < ref.v_jump < 0.4 and 0.0 <= ref.v_jump_phase < bw.IMPACT_WINDOW
-    # the phase origin is the measured touch-down; the height series is periodic over a step
-    a, b = ref.evaluate(ref.s_td), ref.evaluate(ref.s_td + ref.step_length)
-    assert a[0] == pytest.approx(b[0], abs=1e-12)
+    # the closing: the series fits y − Δy (θ − ½), so against the raw step its error is
+    # |Δy|/2 at the step's ends, give or take the series' own error
+    jump, e = abs(rep["y_closing_jump"]), rep["y_fit_error_max"]
+    assert jump > 1e-3                                    # the passive step is not periodic
+    assert jump / 2 - e <= rep["y_raw_error_max"] <= jump / 2 + e
+
+
+def test_cosimulation_refuses_controller_settings_the_fmu_does_not_take(fmu_dir, reference):
+    control = dataclasses.replace(bw.WALK_CONTROL, kv=40.0)
+    with pytest.raises(ValueError, match=r"\['kv'\].*no parameters"):
+        bw.run_cosim(fmu_dir, control, reference[0], stop_time=0.01)
 
 
 def test_walk_with_stiffness_control_converges(reference):
@@ -99,8 +108,9 @@ COMPARED = ("plant.x", "plant.y", "plant.vx", "plant.vy", "plant.hip_angle",
             "plant.beta_left", "plant.beta_right", "actuator.zeta_left", "actuator.zeta_right")
 
 
-def assert_cosim_equals_monolithic(co, mono):
-    assert co.stop_reason == mono.stop_reason == "stop_time"
+def assert_cosim_equals_monolithic(co, mono, stop_reason="stop_time"):
+    assert co.stop_reason == mono.stop_reason == stop_reason
+    assert co.failure_time == mono.failure_time
     assert len(co.data) == len(mono.data)
     assert np.max(np.abs(co["time"] - mono["time"])) <= EVENT_TOL
     assert [e.indicator for e in co.events] == [e.indicator for e in mono.events]
@@ -108,6 +118,13 @@ def assert_cosim_equals_monolithic(co, mono):
         assert abs(a.time - b.time) <= EVENT_TOL, (a, b)
     for v in COMPARED:
         assert np.max(np.abs(co[v] - mono[v])) < STATE_TOL, v
+    # every controller column of the mirror is the FMU's, with the same values
+    controller = [n for n in mono.data.dtype.names if n.startswith("controller.")]
+    assert controller and set(controller) <= set(co.data.dtype.names)
+    for v in controller:
+        assert np.max(np.abs(co[v].astype(float) - mono[v].astype(float))) < STATE_TOL, v
+    same = lambda s: json.dumps(s, sort_keys=True, default=float)   # noqa: E731 (NaN == NaN)
+    assert same(summarize(co)) == same(summarize(mono))
 
 
 @pytest.mark.parametrize("locate", [True, False], ids=["located", "grid"])
@@ -125,6 +142,21 @@ def test_passive_cosimulation_equals_the_monolithic_run(fmu_dir, locate):
         assert first in mono["time"] and abs(touchdowns[0] - first) <= EVENT_TOL
     else:
         assert 0 <= first - touchdowns[0] <= 1e-3 + 1e-12     # logged at the grid
+
+
+def test_a_fall_ends_cosimulation_and_monolithic_run_alike(fmu_dir):
+    """Pushed at 2 m/s the constant-stiffness robot falls (t ≈ 0.43 s): the plant FMU's
+    Discard + terminated stops the master before it records that step; the mirror stops
+    the same way, at the same time, with the same rows."""
+    start = dataclasses.replace(PASSIVE_START, vx0=2.0)
+    # events at the grid: the tumbling legs touch the ground often, and locating each
+    # contact with plain-Python FMU kernels would take a minute; stopping is the same
+    co = bw.run_cosim(fmu_dir, bw.PASSIVE_CONTROL, stop_time=0.6, start=start,
+                      locate_events=False)
+    mono = bw.run_passive(stop_time=0.6, start=start, locate_events=False)
+    assert_cosim_equals_monolithic(co, mono, "terminated")
+    assert 0.3 < mono.failure_time < 0.6 and mono["time"][-1] == mono.failure_time
+    assert co.failed_instance == mono.failed_instance == "plant"
 
 
 def test_cosimulation_with_other_plant_parameters_equals_the_monolithic_run(fmu_dir):

@@ -208,11 +208,13 @@ def test_impact_term_follows_the_footfall_and_has_analytic_slopes(refs):
     assert ref.evaluate(s)[4] == pytest.approx(dv_fd, rel=1e-6)
     # the height series is untouched; ẋ* differs from the plain series by J·g
     assert ref.evaluate(s)[:3] == base.evaluate(s)[:3]
-    # the drop happens φ_j·L after the footfall, wherever the footfall is
+    # the drop (width 0.01 around φ_j = 0.02) happens after the footfall, wherever it is:
+    # from φ = 0.014 to 0.026 the term changes by J (0.012 − 1) on top of the series
     for s_ff in (s_td, s_td + 0.03):
-        pre = ref.evaluate(s_ff + (0.02 - 0.006) * L, s_ff)[3]
-        post = ref.evaluate(s_ff + (0.02 + 0.006) * L, s_ff)[3]
-        assert pre - post == pytest.approx(0.25 * (1 - 0.012 + 0.002), abs=0.02)
+        a, b = s_ff + 0.014 * L, s_ff + 0.026 * L
+        drop = ref.evaluate(a, s_ff)[3] - ref.evaluate(b, s_ff)[3]
+        series = base.evaluate(a)[3] - base.evaluate(b)[3]
+        assert drop - series == pytest.approx(0.25 * (1 - 0.012), abs=1e-12)
 
 
 def test_clamped_reference_holds_the_step_end_values(refs):
@@ -257,3 +259,8 @@ def test_step_fit_recovers_a_known_impact(refs):
     assert ref.v_jump_width == true_width
     assert rep["vx_fit_error_max"] < 1e-9
     assert rep["y_fit_error_max"] < 1e-6      # the closing extrapolates the last sample
+
+
+def test_blend_refuses_references_with_different_impact_terms(refs):
+    with pytest.raises(ValueError, match="impact term"):
+        blend(refs["slow"], _measured_step_reference(refs), 0.5)
