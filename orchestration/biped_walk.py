@@ -352,6 +352,7 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
            "step_durations": [round(s["duration"], 4) for s in steps],
            "vlo_heights": [round(s["vlo_y"], 4) for s in steps],
            "hip_energy_per_step": [round(s["hip_energy"], 3) for s in steps],
+           "energy_at_footfalls": [round(s["E_total_start"], 3) for s in steps],
            "max_abs_hip_power": float(np.max(np.abs(d["plant.hip_power"]))),
            "max_abs_hip_power_elec": float(np.max(np.abs(d["plant.hip_power_elec"]))),
            "max_abs_hip_torque": float(np.max(np.abs(d["plant.hip_torque"])))}
@@ -365,6 +366,9 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
                                                                     rest_leg_length())
         last = speeds[-10:].reshape(5, 2).mean(axis=1)   # the 5 strides of those 10 steps
         out["last10_stride_variation"] = float(np.ptp(last) / np.mean(last))
+        # a limit cycle keeps the energy at every other footfall (same leg) the same
+        e = np.array([st["E_total_start"] for st in steps[-10:]])
+        out["last10_footfall_energy_drift"] = float(max(np.ptp(e[0::2]), np.ptp(e[1::2])))
     if len(steps) > skip_steps:
         t0 = steps[skip_steps]["t_start"]
         t1 = steps[-1]["t_end"]
@@ -459,7 +463,8 @@ def format_summary(name: str, s: dict) -> str:
     if s.get("last10_speed_mean") is not None:
         lines.append(f"  last 10 steps: mean speed {s['last10_speed_mean']:.3f} m/s (Fr "
                      f"{s['last10_froude']:.3f}), stride-speed variation "
-                     f"{100 * s['last10_stride_variation']:.2f} %")
+                     f"{100 * s['last10_stride_variation']:.2f} %, energy at same-leg "
+                     f"footfalls within {s['last10_footfall_energy_drift']:.3f} J")
     lines.append(f"  max |hip power| {s['max_abs_hip_power']:.1f} W (electrical "
                  f"{s['max_abs_hip_power_elec']:.1f} W), max |hip torque| "
                  f"{s['max_abs_hip_torque']:.1f} N m")

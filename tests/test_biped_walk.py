@@ -81,6 +81,7 @@ def test_walk_with_stiffness_control_converges(reference):
     assert s["stop_reason"] == "stop_time" and s["steps"] >= 20
     assert s["last10_speed_mean"] == pytest.approx(0.65, abs=0.1)   # measured 0.659
     assert s["last10_stride_variation"] < 0.02                       # measured 0.3 %
+    assert s["last10_footfall_energy_drift"] < 0.1                   # measured 0.034 J
     assert s["max_abs_h1"] < 0.015                                   # measured 0.52 cm
     assert s["max_abs_h2"] < 0.1                                     # measured 0.080 m/s
     assert s["max_abs_hip_power"] < 60.0                             # measured 32 W
