@@ -10,24 +10,15 @@ Run: python benchmarks/bench_biped_walk.py [STOP_TIME]
 """
 import os
 import sys
-import time
-from pathlib import Path
 
 os.environ.setdefault("VSKWALK_FMU_NUMBA", "1")   # as `vskwalk biped-walk` runs the FMUs
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from _common import ROOT, timed  # noqa: E402  (puts the project on sys.path)
 
 from fmus.build import build_fmus  # noqa: E402
 from orchestration import biped_walk as bw  # noqa: E402
-
-
-def timed(fn):
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
 
 
 def main(stop_time: float = 10.0):

@@ -22,8 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from _common import ROOT, timed  # noqa: E402  (puts the project on sys.path)
 
 from fmus.build import build_fmus  # noqa: E402
 from orchestration.master import run  # noqa: E402
@@ -41,12 +40,6 @@ ALPHA0 = math.radians(70)
 
 def new_sim():
     return SslipSimulator(PARAMS, *VLO, ALPHA0)
-
-
-def timed(fn):
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
 
 
 def monolithic_seconds():

@@ -10,26 +10,18 @@ Run: python benchmarks/bench_gait_switch.py
 import os
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 os.environ.setdefault("VSKWALK_FMU_NUMBA", "1")   # as `vskwalk gait-switch` runs the FMUs
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from _common import timed  # noqa: E402  (puts the project on sys.path)
 
 from fmus.build import build_fmus  # noqa: E402
 from orchestration import gait_switch as gs  # noqa: E402
 from orchestration.libcosim_host import LibcosimError, run_libcosim  # noqa: E402
 from orchestration.system import load_system  # noqa: E402
-
-
-def timed(fn):
-    t = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t, out
 
 
 def grid_rows(data, step):

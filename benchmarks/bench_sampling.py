@@ -15,12 +15,10 @@ Run: python benchmarks/bench_sampling.py [stop_time]
 import math
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+import _common  # noqa: E402,F401  (puts the project on sys.path)
 
 from controller.gait_controller import GaitSchedule, StiffnessController  # noqa: E402
 from controller.references import FAST_GAIT, SLOW_GAIT, reference_for  # noqa: E402

@@ -140,10 +140,10 @@ def impact_shape(phi, phi_j: float, width: float):
 
 
 def _impact_ramp(phi, phi_j, width):
+    """0 before the drop, 1 after it, linear across its width (a step for width 0)."""
     if width <= 0.0:
-        return np.where(phi >= phi_j, 1.0, 0.0) if isinstance(phi, np.ndarray) else float(phi >= phi_j)
-    return np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0) if isinstance(phi, np.ndarray) \
-        else min(max((phi - phi_j) / width + 0.5, 0.0), 1.0)
+        return np.greater_equal(phi, phi_j) * 1.0
+    return np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0)
 
 
 def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReference:

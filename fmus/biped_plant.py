@@ -65,15 +65,17 @@ def params_from(values) -> BipedParams:
 def parameters_for(params: BipedParams) -> dict:
     """FMU parameter values (those differing from the defaults) that make the FMU run
     ``params``; ValueError if ``params`` differs in something the FMU does not expose."""
-    sources = {"p": params, "c": params.contact, "m": params.motor}
-    values = {name: getattr(sources[where], key) for name, (where, key) in MODEL_PARAMETERS.items()}
+    values = _parameter_values(params)
     if params_from(values) != params:
         raise ValueError("these BipedParams differ from the defaults in a field the BipedPlant "
                          f"FMU does not expose (its parameters: {sorted(MODEL_PARAMETERS)})")
-    defaults = BipedParams()
-    default_sources = {"p": defaults, "c": defaults.contact, "m": defaults.motor}
-    return {name: float(v) for name, v in values.items()
-            if v != getattr(default_sources[MODEL_PARAMETERS[name][0]], MODEL_PARAMETERS[name][1])}
+    defaults = _parameter_values(BipedParams())
+    return {name: float(v) for name, v in values.items() if v != defaults[name]}
+
+
+def _parameter_values(params: BipedParams) -> dict:
+    groups = {"p": params, "c": params.contact, "m": params.motor}
+    return {name: getattr(groups[where], key) for name, (where, key) in MODEL_PARAMETERS.items()}
 
 
 INPUTS = [("zeta_left", "N.m/rad", _P.zeta0, "actual left knee stiffness"),

@@ -123,16 +123,6 @@ def knee_actuator(control: BipedControlParams, vsa: dict | None = None):
     return VsaKneeActuator(VsaParams(**vsa), cmd, beta_eq)
 
 
-def run_biped(sim: BipedSimulator, controller: BipedController, stop_time: float,
-              step: float = 1e-3, locate_events: bool = True, actuator=None) -> CosimResult:
-    """Monolithic run of the three-FMU system (``biped_system``) as the master runs it:
-    grid k·step, touch-downs and lift-offs located by rollback (or logged at the grid), the
-    controller sampled at every point; stops at a fall (phase 4)."""
-    actuator = actuator or knee_actuator(controller.params)
-    return run_located(BipedLoop(sim, controller, actuator), stop_time, step, BIPED_EVENTS,
-                       locate_events)
-
-
 # --- gait events from the plant outputs ---------------------------------------------------
 def vlo_times(data) -> list[tuple[float, str]]:
     """VLOs (x − c_stance changing sign in single support, the time interpolated linearly)
@@ -300,12 +290,15 @@ def run_monolithic(control: BipedControlParams, reference: FourierReference | No
                    params: BipedParams | None = None, step: float = 1e-3,
                    sim_options: dict | None = None, locate_events: bool = True,
                    vsa: dict | None = None) -> CosimResult:
-    """A biped experiment in one process, mirroring ``run_cosim`` on the same system."""
+    """A biped experiment in one process, mirroring ``run_cosim`` on the same system: the
+    master's stepping on ``BipedLoop`` (grid k·step, touch-downs and lift-offs located by
+    rollback or logged at the grid, the controller sampled at every point; stops at a
+    fall)."""
     params = params or BipedParams()
     state, _ = vlo_start(params, control, start)
     sim = BipedSimulator(params, state, **(SIM_OPTIONS if sim_options is None else sim_options))
-    return run_biped(sim, make_controller(control, start, reference), stop_time, step,
-                     locate_events, knee_actuator(control, vsa))
+    loop = BipedLoop(sim, make_controller(control, start, reference), knee_actuator(control, vsa))
+    return run_located(loop, stop_time, step, BIPED_EVENTS, locate_events)
 
 
 def run_passive(stop_time: float = PASSIVE_STOP, start: Start = PASSIVE_START,
@@ -495,7 +488,7 @@ def plot_figures(result: CosimResult, out_dir, prefix: str, title: str,
                  reference_window=None) -> list[Path]:
     """Hip height and speed with VLO lines (Figs. 11/12), inputs and errors (Fig. 13),
     hip power (Fig. 14)."""
-    from .plots import _pyplot
+    from .plots import _pyplot, inputs_errors_figure
     plt = _pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -518,19 +511,10 @@ def plot_figures(result: CosimResult, out_dir, prefix: str, title: str,
     plt.close(fig)
     if _stiffness_law_ran(d):
         paths.append(out_dir / f"{prefix}_inputs_errors.png")
-        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-        axes[0].plot(t, d["controller.u_left"], lw=0.7, label="u_l")
-        axes[0].plot(t, d["controller.u_right"], lw=0.7, label="u_r")
-        axes[0].set_ylabel("u (N m/rad)")
+        fig, axes = inputs_errors_figure(d, 100.0, "cm")
         axes[0].legend(fontsize=8)
-        axes[1].plot(t, d["controller.h1"] * 100, lw=0.7, color="tab:purple")
-        axes[1].set_ylabel("h1 = y − y* (cm)")
-        axes[2].plot(t, d["controller.h2"], lw=0.7, color="tab:brown")
-        axes[2].set_ylabel("h2 = ẋ − ẋ* (m/s)")
-        axes[2].set_xlabel("time (s)")
         for ax in axes:
             _vlo_lines(ax, result)
-            ax.grid(alpha=0.3)
         fig.suptitle("Fig. 13 analogue: control inputs and errors")
         fig.tight_layout()
         fig.savefig(paths[-1], dpi=120)
@@ -669,16 +653,18 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     out = Path(out_dir)
 
     def run(control, ref, t_end):
+        """(result, the system run or mirrored)"""
         vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
-        out.mkdir(parents=True, exist_ok=True)
-        biped_system(control, ref, t_end, vsa=vsa).to_json(out / "system.json")
+        system = biped_system(control, ref, t_end, vsa=vsa)
         if fmu_dir is None:
-            return run_monolithic(control, ref, t_end, locate_events=locate_events, vsa=vsa)
-        return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events, vsa=vsa)
+            return run_monolithic(control, ref, t_end, locate_events=locate_events,
+                                  vsa=vsa), system
+        return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events,
+                         vsa=vsa), system
 
     passive_stop = (stop_time or PASSIVE_STOP) if kind == "biped-passive" else PASSIVE_STOP
-    passive = run(PASSIVE_CONTROL, None, passive_stop) if (
-        kind == "biped-passive" or reference is None) else None
+    passive, system = run(PASSIVE_CONTROL, None, passive_stop) if (
+        kind == "biped-passive" or reference is None) else (None, None)
     report = None
     if passive is not None:
         walked = len(footfalls(passive.data)) - 1
@@ -696,11 +682,12 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
                      "(dashed: VLO, shaded: reference step)",
                      (ff[reference_step][0], ff[reference_step + 1][0]))
     else:
-        result = run(dataclasses.replace(WALK_CONTROL, eps=eps), reference,
-                     stop_time or WALK_STOP)
+        result, system = run(dataclasses.replace(WALK_CONTROL, eps=eps), reference,
+                             stop_time or WALK_STOP)
         summary = summarize(result, report)
         write_outputs(result, out)
         plot_figures(result, out, "fig12", "Fig. 12 analogue: knee-stiffness control")
+    system.to_json(out / "system.json")
     summary["co_simulated"] = fmu_dir is not None
     summary["events_logged"] = len(result.events)
     (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))

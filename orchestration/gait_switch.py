@@ -183,7 +183,7 @@ def format_summary(s: dict) -> str:
 # --- figures ------------------------------------------------------------------------------
 def plot_figures(result, out_dir: Path, switch_x=(1.0, 5.5)) -> list[Path]:
     """Figs. 4 (hip height, speed), 5 (inputs, errors), 6 (energies) of the paper."""
-    from .plots import _pyplot, plot_hip, shade_phases
+    from .plots import _pyplot, inputs_errors_figure, plot_hip, shade_phases
     plt = _pyplot()
     out_dir = Path(out_dir)
     d, t = result.data, result.data["time"]
@@ -191,20 +191,11 @@ def plot_figures(result, out_dir: Path, switch_x=(1.0, 5.5)) -> list[Path]:
              out_dir / "fig6_energy.png"]
     plot_hip(d, paths[0], title="Fig. 4: hip height and forward velocity (slow → fast → slow)")
     switch_times = [t[np.argmax(d["plant.x"] >= x)] for x in switch_x if d["plant.x"][-1] >= x]
-    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
-    axes[0].plot(t, d["controller.u_left"], lw=0.8, label="u_left")
-    axes[0].plot(t, d["controller.u_right"], lw=0.8, label="u_right")
-    axes[0].set_ylabel("u (N m/rad)")
-    axes[1].plot(t, d["controller.h1"] * 1e3, lw=0.8, color="tab:purple")
-    axes[1].set_ylabel("h1 = y − y* (mm)")
-    axes[2].plot(t, d["controller.h2"], lw=0.8, color="tab:brown")
-    axes[2].set_ylabel("h2 = ẋ − ẋ* (m/s)")
-    axes[2].set_xlabel("time (s)")
+    fig, axes = inputs_errors_figure(d, 1e3, "mm")
     for ax in axes:
         shade_phases(ax, t, d["plant.phase"])
         for ts in switch_times:
             ax.axvline(ts, color="k", ls="--", lw=0.8)
-        ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
     fig.suptitle("Fig. 5: control inputs and errors (dashed: commanded switches)")
     fig.tight_layout()

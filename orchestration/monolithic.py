@@ -107,6 +107,7 @@ class BipedLoop:
     def __init__(self, sim, controller, actuator):
         self.sim, self.controller, self.actuator = sim, controller, actuator
         self._point = None
+        self._sample = None      # (controller after the sample, its output, plant outputs)
         self._h = None
 
     @property
@@ -128,9 +129,12 @@ class BipedLoop:
 
     def point(self) -> dict:
         """Outputs at the current point after the exchange there (the controller's on a copy
-        of its state, as the FMU computes them before its doStep commits the sample)."""
+        of its state, which the next step adopts, as the FMU does with its tentative sample)."""
         if self._point is None:
-            control = copy.copy(self.controller).update(self.sim.outputs())
+            out = self.sim.outputs()
+            sampled = copy.copy(self.controller)
+            control = sampled.update(out)
+            self._sample = (sampled, control, out)
             zeta, beta_eq = self.actuator.outputs(*self._commands(control))
             self._apply(zeta, beta_eq, control.hip_torque)
             powers = (self.actuator.mean_powers(self._h) if self._h and
@@ -147,9 +151,9 @@ class BipedLoop:
         return self._point
 
     def step(self, time: float, step_size: float):
-        self._point, self._h = None, step_size
-        out = self.sim.outputs()
-        control = self.controller.update(out)
+        self.point()
+        self.controller, control, out = self._sample
+        self._point, self._sample, self._h = None, None, step_size
         commands = self._commands(control)
         self.actuator.step(step_size, *commands, (out["beta_left"], out["beta_right"]),
                            (out["dbeta_left"], out["dbeta_right"]))
@@ -163,7 +167,7 @@ class BipedLoop:
     def restore(self, snap):
         self.sim.restore(snap[0])
         self.controller, self.actuator = copy.copy(snap[1]), copy.deepcopy(snap[2])
-        self._h, self._point = snap[3], None
+        self._h, self._point, self._sample = snap[3], None, None
 
 
 def run_sslip(sim: SslipSimulator, stop_time: float, step: float,

@@ -16,6 +16,25 @@ def _pyplot():
     return plt
 
 
+def inputs_errors_figure(data, h1_scale: float, h1_unit: str):
+    """The three panels of the paper's Figs. 5 and 13: knee-stiffness inputs u, height error
+    h1 (eq. 16, scaled to ``h1_unit``), speed error h2. Returns (figure, axes)."""
+    plt = _pyplot()
+    t = data["time"]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+    axes[0].plot(t, data["controller.u_left"], lw=0.8, label="u_left")
+    axes[0].plot(t, data["controller.u_right"], lw=0.8, label="u_right")
+    axes[0].set_ylabel("u (N m/rad)")
+    axes[1].plot(t, data["controller.h1"] * h1_scale, lw=0.8, color="tab:purple")
+    axes[1].set_ylabel(f"h1 = y − y* ({h1_unit})")
+    axes[2].plot(t, data["controller.h2"], lw=0.8, color="tab:brown")
+    axes[2].set_ylabel("h2 = ẋ − ẋ* (m/s)")
+    axes[2].set_xlabel("time (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig, axes
+
+
 def shade_phases(ax, time, phase):
     """Shade the intervals of each non-single-support phase."""
     labelled = set()
