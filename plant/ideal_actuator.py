@@ -21,7 +21,8 @@ energy of each step, ``energy``, and its mean power over the step, ``power``. Ov
 the knee angle is taken as β(t_k) + dβ(t_k)·s, from the plant's angle and rate at the
 step start.
 
-Arrays of shape (2,) hold the two knees in the order of :data:`LEGS`.
+The state of both knees is one flat float64 array (layout ``STATE_*``), so a snapshot is a
+copy of it. Arrays of shape (2,) hold the two knees in the order of :data:`LEGS`.
 """
 from __future__ import annotations
 
@@ -65,23 +66,90 @@ def clipped_stiffness(zeta_cmd, zeta_min: float, zeta_max: float) -> np.ndarray:
     return np.clip(np.asarray(zeta_cmd, dtype=float), zeta_min, zeta_max)
 
 
-def spring_energy(zeta, beta_eq, beta) -> np.ndarray:
-    """Energy of the torsional knee spring, ½ ζ (β_eq − β)² (eq. (14) with ζ0 → ζ)."""
-    return 0.5 * zeta * (beta_eq - beta) ** 2
+def spring_energy(zeta, beta_eq, beta):
+    """Energy of the torsional knee spring, ½ ζ (β_eq − β)² (eq. (14) with ζ0 → ζ); of
+    floats or arrays."""
+    deflection = beta_eq - beta
+    return 0.5 * zeta * (deflection * deflection)
+
+
+def knee_pair(values) -> tuple[float, float]:
+    """(left, right) floats of a per-knee argument: a pair, or one value for both knees."""
+    if isinstance(values, np.ndarray):
+        values = values.tolist()      # Python floats, cheaper than iterating the array
+    try:
+        left, right = values
+    except (TypeError, ValueError):   # a scalar or a length-1 sequence
+        left, right = np.broadcast_to(np.asarray(values, dtype=float), (2,))
+    return float(left), float(right)
+
+
+class StateView:
+    """A named part of an actuator's flat state array ``_state``: read as a view into it
+    (it follows the state as it advances), assigned in place."""
+
+    def __init__(self, start: int, shape: tuple[int, ...], doc: str):
+        self.start, self.stop, self.shape = start, start + math.prod(shape), shape
+        self.__doc__ = doc
+
+    def __get__(self, actuator, owner=None):
+        if actuator is None:
+            return self
+        view = actuator._state[self.start:self.stop]
+        return view if len(self.shape) == 1 else view.reshape(self.shape)
+
+    def __set__(self, actuator, value):
+        self.__get__(actuator)[...] = value
+
+
+# The whole mutable state of both knees in one flat float64 array (IdealKneeActuator.snapshot
+# is a copy of it), each quantity at [offset + knee].
+STATE_ZETA = 0       # actual stiffness (N m/rad)
+STATE_BETA_EQ = 2    # actual equilibrium angle (rad)
+STATE_ENERGY = 4     # energy put into the spring over the last step (J)
+STATE_POWER = 6      # its mean power over the last step (W)
+STATE_SIZE = 8
 
 
 class IdealKneeActuator:
-    """Both knees' ideal actuators; the state is the actual stiffness and equilibrium angle.
+    """Both knees' ideal actuators (paper Sec. III); the state is the actual stiffness and
+    equilibrium angle, with the energy and mean power of the last step.
 
-    The initial state is the steady state of the initial commands.
+    ``zeta``, ``beta_eq``, ``energy`` and ``power`` are views into one flat float64 array
+    (layout ``STATE_*``): they follow the state as it advances (copy to keep a value), and
+    assigning to them writes the state. :meth:`snapshot` and :meth:`restore` save and put
+    back the whole state. The initial state is the steady state of the initial commands.
     """
+
+    zeta = StateView(STATE_ZETA, (2,), "Actual stiffness of each knee (N m/rad).")
+    beta_eq = StateView(STATE_BETA_EQ, (2,), "Actual equilibrium angle of each knee (rad).")
+    energy = StateView(STATE_ENERGY, (2,), "Energy put into each knee spring over the last "
+                                           "step (J).")
+    power = StateView(STATE_POWER, (2,), "Mean power put into each knee spring over the "
+                                         "last step (W).")
 
     def __init__(self, params: IdealActuatorParams, zeta_cmd, beta_eq_cmd):
         self.params = params
+        self._state = np.zeros(STATE_SIZE)
         self.zeta = clipped_stiffness(zeta_cmd, params.zeta_min, params.zeta_max)
-        self.beta_eq = np.array(beta_eq_cmd, dtype=float)
-        self.energy = np.zeros(2)
-        self.power = np.zeros(2)
+        self.beta_eq = beta_eq_cmd
+
+    def __deepcopy__(self, memo):
+        new = object.__new__(IdealKneeActuator)
+        new.params, new._state = self.params, self._state.copy()
+        memo[id(self)] = new
+        return new
+
+    def snapshot(self) -> np.ndarray:
+        """A copy of the whole mutable state (flat float64 array, layout ``STATE_*``)."""
+        return self._state.copy()
+
+    def restore(self, snap: np.ndarray) -> None:
+        """Put back a state from :meth:`snapshot` (copied: it can be restored again)."""
+        if np.shape(snap) != (STATE_SIZE,):
+            raise ValueError(f"an IdealKneeActuator snapshot has shape ({STATE_SIZE},), "
+                             f"got {np.shape(snap)}")
+        self._state[:] = snap
 
     def targets(self, zeta_cmd, beta_eq_cmd) -> tuple[np.ndarray, np.ndarray]:
         """Stiffness and equilibrium angle the actuator moves towards for these commands."""
@@ -99,40 +167,49 @@ class IdealKneeActuator:
     def step(self, h: float, zeta_cmd, beta_eq_cmd, beta, dbeta) -> None:
         """Advance over [t, t + h] with commands held; record the energy put into the springs.
 
-        ``beta`` and ``dbeta`` are the knee angles and rates at t.
+        ``beta`` and ``dbeta`` are the knee angles and rates at t. Each argument is a
+        (left, right) pair or one value for both knees.
         """
         if not h > 0.0:
             raise ValueError(f"step size must be > 0 s, got {h!r}")
-        zeta_target, beta_eq_target = self.targets(zeta_cmd, beta_eq_cmd)
-        beta = np.asarray(beta, dtype=float)
-        dbeta = np.asarray(dbeta, dtype=float)
-        if self.params.tau == 0.0:
-            self.energy = _jump_energy(self.zeta, self.beta_eq, zeta_target,
-                                       beta_eq_target, beta)
-            self.zeta, self.beta_eq = zeta_target, beta_eq_target
-        else:
-            zeta_end, beta_eq_end = self._lag_end(h, zeta_target, beta_eq_target)
-            self.energy = _lag_energy(h, self.params.tau, self.zeta, self.beta_eq,
-                                      zeta_target, beta_eq_target, zeta_end, beta_eq_end,
-                                      beta, dbeta)
-            self.zeta, self.beta_eq = zeta_end, beta_eq_end
-        self.power = self.energy / h
-
-    def _lag_end(self, h: float, zeta_target, beta_eq_target):
-        """Exact solution of the first-order lag at t + h for a held target."""
-        decay = math.exp(-h / self.params.tau)
-        return zeta_target + (self.zeta - zeta_target) * decay, \
-            beta_eq_target + (self.beta_eq - beta_eq_target) * decay
+        zeta_cmd, beta_eq_cmd = knee_pair(zeta_cmd), knee_pair(beta_eq_cmd)
+        beta, dbeta = knee_pair(beta), knee_pair(dbeta)
+        zeta_old = self._state[STATE_ZETA:STATE_ZETA + 2].tolist()
+        beta_eq_old = self._state[STATE_BETA_EQ:STATE_BETA_EQ + 2].tolist()
+        (zeta_left, beta_eq_left, energy_left), (zeta_right, beta_eq_right, energy_right) = (
+            _knee_step(self.params, h, zeta_cmd[k], beta_eq_cmd[k], beta[k], dbeta[k],
+                       zeta_old[k], beta_eq_old[k]) for k in (0, 1))
+        self._state[:] = (zeta_left, zeta_right, beta_eq_left, beta_eq_right,
+                          energy_left, energy_right, energy_left / h, energy_right / h)
 
 
-def _jump_energy(zeta_old, beta_eq_old, zeta_new, beta_eq_new, beta) -> np.ndarray:
+def _knee_step(params: IdealActuatorParams, h: float, zeta_cmd: float, beta_eq_target: float,
+               beta: float, dbeta: float, zeta_old: float,
+               beta_eq_old: float) -> tuple[float, float, float]:
+    """One knee over one step: its stiffness and equilibrium angle at the end (a jump to the
+    targets if ``tau = 0``, else the exact first-order lag) and the energy put into its
+    spring."""
+    zeta_target = min(max(zeta_cmd, params.zeta_min), params.zeta_max)
+    if params.tau == 0.0:
+        return zeta_target, beta_eq_target, _jump_energy(zeta_old, beta_eq_old, zeta_target,
+                                                         beta_eq_target, beta)
+    decay = math.exp(-h / params.tau)
+    zeta_end = zeta_target + (zeta_old - zeta_target) * decay
+    beta_eq_end = beta_eq_target + (beta_eq_old - beta_eq_target) * decay
+    return zeta_end, beta_eq_end, _lag_energy(h, params.tau, zeta_old, beta_eq_old,
+                                              zeta_target, beta_eq_target, zeta_end,
+                                              beta_eq_end, beta, dbeta)
+
+
+def _jump_energy(zeta_old, beta_eq_old, zeta_new, beta_eq_new, beta):
     """Energy impulse of an instantaneous change of stiffness and equilibrium angle."""
     return spring_energy(zeta_new, beta_eq_new, beta) - spring_energy(zeta_old, beta_eq_old, beta)
 
 
 def _lag_energy(h, tau, zeta_old, beta_eq_old, zeta_target, beta_eq_target, zeta_end,
-                beta_eq_end, beta, dbeta) -> np.ndarray:
-    """Energy the lagging actuator puts into the springs over one step, in closed form.
+                beta_eq_end, beta, dbeta):
+    """Energy the lagging actuator puts into the spring of one knee over one step, in
+    closed form.
 
     With d = β_eq − β, the actuator power is dE_s/dt + ζ d dβ/dt; for the knee angle
     β(s) = β + dβ·s this integrates to ΔE_s + dβ ∫₀ʰ ζ(s) d(s) ds, where

@@ -45,6 +45,11 @@ into the supply), mechanical port powers into the spring (pivot port −F_p p', 
 port ζ φ β_eq'), and the power the spring delivers to the knee ζ φ β'. Energy balance:
 E_el1 + E_el2 = ΔE_s + ΔE_kin + E_loss + E_stop + E_knee.
 
+Implementation: one numba-compiled call per communication step (:func:`_advance_knees`)
+runs all sub-steps of both knees on one flat float64 state array (layout ``STATE_*``), so a
+snapshot is a copy of that array; inside an FMU the same code runs as plain Python unless
+VSKWALK_FMU_NUMBA=1 (plant/_jit.py), with the same numbers.
+
 Arrays of shape (2,) hold the two knees in the order of :data:`LEGS`.
 """
 from __future__ import annotations
@@ -54,7 +59,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from .ideal_actuator import LEGS
+from ._jit import njit
+from .ideal_actuator import LEGS, StateView, knee_pair
 from .params import ParameterError
 
 TWO_PI = 2.0 * math.pi
@@ -209,11 +215,24 @@ def pivot_for_stiffness(params: VsaParams, zeta):
 # Index of the energy accumulators (J) in VsaKneeActuator.energies[:, k].
 E_EL1, E_EL2, E_LOSS1, E_LOSS2, E_PORT1, E_PORT2, E_KNEE, E_STOP = range(8)
 ENERGY_NAMES = ("el1", "el2", "loss1", "loss2", "port1", "port2", "knee", "stop")
+N_ENERGIES = len(ENERGY_NAMES)
 N_POWERS = 7  # accumulators integrated by RK4 (all but E_STOP)
 
+# The whole mutable state of both knees in one flat float64 array (VsaKneeActuator.snapshot
+# is a copy of it): each per-knee quantity at [offset + knee], the cumulative and the
+# last-step energies at [offset + N_ENERGIES knee + column], then the time.
+STATE_PIVOT = 0                    # p (m)
+STATE_PIVOT_RATE = 2               # p' (m/s)
+STATE_BETA_EQ = 4                  # β_eq (rad)
+STATE_BETA_EQ_RATE = 6             # β_eq' (rad/s)
+STATE_ENERGIES = 8                 # cumulative energies (J), 2 × N_ENERGIES
+STATE_STEP_ENERGIES = STATE_ENERGIES + 2 * N_ENERGIES   # energies of the last step (J)
+STATE_TIME = STATE_STEP_ENERGIES + 2 * N_ENERGIES       # t (s)
+STATE_SIZE = STATE_TIME + 1
 
-def _constants(params: VsaParams) -> tuple:
-    """Floats used by the kernel, in a fixed order (see :func:`_rhs`)."""
+
+def _drive_constants(params: VsaParams) -> tuple:
+    """Floats of the two drives used by :func:`_rhs`, in its fixed order."""
     g1 = params.pivot_gain
     j1 = params.m1_J + params.carriage_mass / (g1 * g1)   # motor-1 shaft inertia
     n2 = params.gear2_ratio
@@ -222,14 +241,31 @@ def _constants(params: VsaParams) -> tuple:
     w1 = params.pivot_bandwidth
     i2 = params.equilibrium_inertia
     w2 = params.equilibrium_bandwidth
-    return (params.K0, params.lever_length, g1, j1, m1 * w1 * w1, 2.0 * m1 * w1,
-            params.m1_kt, params.m1_R, params.m1_U, params.m1_i_max, params.m1_b,
-            1.0 / params.eta1 - 1.0,
-            n2, j2, i2 * w2 * w2, 2.0 * i2 * w2,
-            params.m2_kt, params.m2_R, params.m2_U, params.m2_i_max, params.m2_b,
-            1.0 / params.eta2 - 1.0, params.omega_friction)
+    return tuple(float(value) for value in (
+        params.K0, params.lever_length, g1, j1, m1 * w1 * w1, 2.0 * m1 * w1,
+        params.m1_kt, params.m1_R, params.m1_U, params.m1_i_max, params.m1_b,
+        1.0 / params.eta1 - 1.0,
+        n2, j2, i2 * w2 * w2, 2.0 * i2 * w2,
+        params.m2_kt, params.m2_R, params.m2_U, params.m2_i_max, params.m2_b,
+        1.0 / params.eta2 - 1.0, params.omega_friction))
 
 
+def _lever_constants(params: VsaParams) -> tuple:
+    """(K0, L, p_min, p_max, M1): the lever map, its travel and the reflected pivot mass,
+    used for the pivot set point and the hard stops."""
+    return tuple(float(value) for value in (params.K0, params.lever_length, params.p_min,
+                                            params.p_max, params.pivot_mass))
+
+
+@njit(cache=True)
+def _pivot_set_point(k0: float, length: float, p_min: float, p_max: float,
+                     zeta_cmd: float) -> float:
+    """:func:`pivot_for_stiffness` of one knee, on floats (the same arithmetic)."""
+    p = length / (1.0 + math.sqrt(max(zeta_cmd, 0.0) / k0))
+    return min(max(p, p_min), p_max)
+
+
+@njit(cache=True)
 def _current(i_cmd: float, omega: float, kt: float, r: float, u: float, i_max: float) -> float:
     """Amplifier current: the command limited to |i| ≤ i_max and |R i + k_t ω| ≤ U."""
     low = max(-i_max, (-u - kt * omega) / r)
@@ -237,11 +273,12 @@ def _current(i_cmd: float, omega: float, kt: float, r: float, u: float, i_max: f
     return min(max(i_cmd, low), high)
 
 
-def _rhs(c: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star: float,
+@njit(cache=True)
+def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star: float,
          beta: float, dbeta: float):
     """Derivatives of (p, p', β_eq, β_eq') and the seven powers at one instant."""
     (k0, length, g1, j1, kp1, kd1, kt1, r1, u1, imax1, b1, loss1,
-     n2, j2, kp2, kd2, kt2, r2, u2, imax2, b2, loss2, w_s) = c
+     n2, j2, kp2, kd2, kt2, r2, u2, imax2, b2, loss2, w_s) = drive
     phi = q - beta
     ratio = (length - p) / p
     zeta = k0 * ratio * ratio
@@ -272,22 +309,30 @@ def _rhs(c: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star
     return v, domega1 / g1, w, domega2 / n2, powers
 
 
-def _substeps(c: tuple, p_lo: float, p_hi: float, m1: float, x: list, acc: list,
-              n: int, hs: float, p_star: float, q_star: float, beta: float, dbeta: float):
-    """Advance one knee over n RK4 sub-steps of hs; x = [p, v, q, w], acc = 8 energies."""
-    p, v, q, w = x
-    k0, length = c[0], c[1]
+@njit(cache=True)
+def _advance_knee(drive: tuple, lever: tuple, state, knee: int, n: int, hs: float,
+                  zeta_cmd: float, q_star: float, beta: float, dbeta: float):
+    """Advance one knee's part of ``state`` (its vsaUT-II drives, Sec. V) over n RK4
+    sub-steps of hs with the commands held: its step energies become those of these
+    sub-steps, and are added to its cumulative energies."""
+    k0, length, p_lo, p_hi, m1 = lever
+    p_star = _pivot_set_point(k0, length, p_lo, p_hi, zeta_cmd)
+    p = float(state[STATE_PIVOT + knee])
+    v = float(state[STATE_PIVOT_RATE + knee])
+    q = float(state[STATE_BETA_EQ + knee])
+    w = float(state[STATE_BETA_EQ_RATE + knee])
+    acc = [0.0] * N_ENERGIES
     for k in range(n):
         b0 = beta + dbeta * (k * hs)
         bm = beta + dbeta * ((k + 0.5) * hs)
         b1 = beta + dbeta * ((k + 1) * hs)
-        d1 = _rhs(c, p, v, q, w, p_star, q_star, b0, dbeta)
+        d1 = _rhs(drive, p, v, q, w, p_star, q_star, b0, dbeta)
         h2 = 0.5 * hs
-        d2 = _rhs(c, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2], w + h2 * d1[3],
+        d2 = _rhs(drive, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2], w + h2 * d1[3],
                   p_star, q_star, bm, dbeta)
-        d3 = _rhs(c, p + h2 * d2[0], v + h2 * d2[1], q + h2 * d2[2], w + h2 * d2[3],
+        d3 = _rhs(drive, p + h2 * d2[0], v + h2 * d2[1], q + h2 * d2[2], w + h2 * d2[3],
                   p_star, q_star, bm, dbeta)
-        d4 = _rhs(c, p + hs * d3[0], v + hs * d3[1], q + hs * d3[2], w + hs * d3[3],
+        d4 = _rhs(drive, p + hs * d3[0], v + hs * d3[1], q + hs * d3[2], w + hs * d3[3],
                   p_star, q_star, b1, dbeta)
         h6 = hs / 6.0
         p += h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
@@ -304,36 +349,91 @@ def _substeps(c: tuple, p_lo: float, p_hi: float, m1: float, x: list, acc: list,
             acc[E_STOP] += 0.5 * m1 * v * v - delta_spring
             acc[E_PORT1] += delta_spring
             p, v = p_stop, 0.0
-    x[0], x[1], x[2], x[3] = p, v, q, w
+    state[STATE_PIVOT + knee] = p
+    state[STATE_PIVOT_RATE + knee] = v
+    state[STATE_BETA_EQ + knee] = q
+    state[STATE_BETA_EQ_RATE + knee] = w
+    for j in range(N_ENERGIES):
+        state[STATE_STEP_ENERGIES + N_ENERGIES * knee + j] = acc[j]
+        state[STATE_ENERGIES + N_ENERGIES * knee + j] += acc[j]
+
+
+@njit(cache=True)
+def _advance_knees(drive: tuple, lever: tuple, state, h: float, n: int,
+                   zeta_cmd_left: float, zeta_cmd_right: float,
+                   beta_eq_cmd_left: float, beta_eq_cmd_right: float,
+                   beta_left: float, beta_right: float, dbeta_left: float, dbeta_right: float):
+    """Advance both knees over one communication step h split into n equal sub-steps
+    (``drive``: :func:`_drive_constants`, ``lever``: :func:`_lever_constants`)."""
+    hs = h / n
+    _advance_knee(drive, lever, state, 0, n, hs, zeta_cmd_left, beta_eq_cmd_left, beta_left,
+                  dbeta_left)
+    _advance_knee(drive, lever, state, 1, n, hs, zeta_cmd_right, beta_eq_cmd_right, beta_right,
+                  dbeta_right)
+    state[STATE_TIME] += h
 
 
 # ---------------------------------------------------------------------- model
 class VsaKneeActuator:
-    """vsaUT-II actuators of both knees.
+    """vsaUT-II actuators of both knees (paper Sec. V; model in docs/vsa.md).
 
     State per knee: pivot position ``p`` (m) and rate ``dp`` (m/s), equilibrium angle
     ``beta_eq`` (rad) and rate ``dbeta_eq`` (rad/s), and the cumulative energies
-    ``energies`` (J, shape (2, 8), columns :data:`ENERGY_NAMES`). The initial state is the
-    steady state of the initial commands (at rest, the pivot at p*(ζ_cmd)).
+    ``energies`` (J, shape (2, 8), columns :data:`ENERGY_NAMES`); ``step_energies`` are
+    those of the last step. These attributes are views into one flat float64 array (layout
+    ``STATE_*``): they follow the state as it advances (copy to keep a value), and
+    assigning to them writes the state. :meth:`snapshot` and :meth:`restore` save and put
+    back the whole state. The initial state is the steady state of the initial commands
+    (at rest, the pivot at p*(ζ_cmd)).
+
+    The RK4 sub-steps run in one numba-compiled call per step (plain Python inside an FMU
+    unless VSKWALK_FMU_NUMBA=1, see plant/_jit.py); both give the same numbers.
     """
+
+    p = StateView(STATE_PIVOT, (2,), "Pivot position of each knee (m).")
+    dp = StateView(STATE_PIVOT_RATE, (2,), "Pivot rate of each knee (m/s).")
+    beta_eq = StateView(STATE_BETA_EQ, (2,), "Equilibrium angle of each knee (rad).")
+    dbeta_eq = StateView(STATE_BETA_EQ_RATE, (2,), "Equilibrium rate of each knee (rad/s).")
+    energies = StateView(STATE_ENERGIES, (2, N_ENERGIES),
+                         "Cumulative energies (J), columns ENERGY_NAMES.")
+    step_energies = StateView(STATE_STEP_ENERGIES, (2, N_ENERGIES),
+                              "Energies of the last step (J), columns ENERGY_NAMES.")
 
     def __init__(self, params: VsaParams, zeta_cmd, beta_eq_cmd):
         self.params = params
-        self._c = _constants(params)
-        self.p = pivot_for_stiffness(params, np.broadcast_to(zeta_cmd, (2,))).astype(float)
-        self.dp = np.zeros(2)
-        self.beta_eq = np.array(np.broadcast_to(beta_eq_cmd, (2,)), dtype=float)
-        self.dbeta_eq = np.zeros(2)
-        self.energies = np.zeros((2, 8))
-        self.step_energies = np.zeros((2, 8))
-        self.time = 0.0
+        self._drive = _drive_constants(params)
+        self._lever = _lever_constants(params)
+        self._state = np.zeros(STATE_SIZE)
+        self.p = pivot_for_stiffness(params, np.broadcast_to(zeta_cmd, (2,)))
+        self.beta_eq = np.broadcast_to(np.asarray(beta_eq_cmd, dtype=float), (2,))
 
     def __deepcopy__(self, memo):
         new = object.__new__(VsaKneeActuator)
-        new.params, new._c, new.time = self.params, self._c, self.time
-        for name in ("p", "dp", "beta_eq", "dbeta_eq", "energies", "step_energies"):
-            setattr(new, name, getattr(self, name).copy())
+        new.params, new._drive, new._lever = self.params, self._drive, self._lever
+        new._state = self._state.copy()
+        memo[id(self)] = new
         return new
+
+    @property
+    def time(self) -> float:
+        """Time advanced since construction (s)."""
+        return float(self._state[STATE_TIME])
+
+    @time.setter
+    def time(self, value: float):
+        self._state[STATE_TIME] = value
+
+    # ------------------------------------------------------------ state
+    def snapshot(self) -> np.ndarray:
+        """A copy of the whole mutable state (flat float64 array, layout ``STATE_*``)."""
+        return self._state.copy()
+
+    def restore(self, snap: np.ndarray) -> None:
+        """Put back a state from :meth:`snapshot` (copied: it can be restored again)."""
+        if np.shape(snap) != (STATE_SIZE,):
+            raise ValueError(f"a VsaKneeActuator snapshot has shape ({STATE_SIZE},), "
+                             f"got {np.shape(snap)}")
+        self._state[:] = snap
 
     # ------------------------------------------------------------ outputs
     @property
@@ -361,30 +461,17 @@ class VsaKneeActuator:
 
     def mean_powers(self, h: float) -> dict[str, np.ndarray]:
         """Mean powers over the last step of length h (W), by :data:`ENERGY_NAMES`."""
-        return {name: self.step_energies[:, j] / h for j, name in enumerate(ENERGY_NAMES)}
+        powers = self.step_energies / h
+        return {name: powers[:, j] for j, name in enumerate(ENERGY_NAMES)}
 
     # ------------------------------------------------------------ dynamics
     def step(self, h: float, zeta_cmd, beta_eq_cmd, beta, dbeta) -> None:
         """Advance over [t, t + h] with the commands held; ``beta``/``dbeta`` are the knee
-        angles and rates at t (the knee angle is extrapolated linearly over the step)."""
+        angles and rates at t (the knee angle is extrapolated linearly over the step).
+        Each argument is a (left, right) pair or one value for both knees."""
         if not h > 0.0:
             raise ValueError(f"step size must be > 0 s, got {h!r}")
-        params = self.params
-        n = max(1, math.ceil(h / params.substep - 1e-9))
-        hs = h / n
-        p_star = pivot_for_stiffness(params, np.broadcast_to(zeta_cmd, (2,)))
-        q_star = np.broadcast_to(np.asarray(beta_eq_cmd, dtype=float), (2,))
-        beta = np.broadcast_to(np.asarray(beta, dtype=float), (2,))
-        dbeta = np.broadcast_to(np.asarray(dbeta, dtype=float), (2,))
-        self.step_energies = np.zeros((2, 8))
-        m1 = params.pivot_mass
-        for k in range(2):
-            x = [float(self.p[k]), float(self.dp[k]), float(self.beta_eq[k]),
-                 float(self.dbeta_eq[k])]
-            acc = [0.0] * 8
-            _substeps(self._c, params.p_min, params.p_max, m1, x, acc, n, hs,
-                      float(p_star[k]), float(q_star[k]), float(beta[k]), float(dbeta[k]))
-            self.p[k], self.dp[k], self.beta_eq[k], self.dbeta_eq[k] = x
-            self.step_energies[k] = acc
-        self.energies += self.step_energies
-        self.time += h
+        h = float(h)
+        n = max(1, math.ceil(h / self.params.substep - 1e-9))
+        _advance_knees(self._drive, self._lever, self._state, h, n, *knee_pair(zeta_cmd),
+                       *knee_pair(beta_eq_cmd), *knee_pair(beta), *knee_pair(dbeta))

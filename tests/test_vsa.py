@@ -1,6 +1,9 @@
 """The vsaUT-II knee actuator (paper Sec. V): the model alone (plant/vsa.py) and the
-KneeActuator FMU in mode 1 through fmpy (fmus/knee_actuator.py)."""
+KneeActuator FMU in mode 1 through fmpy (fmus/knee_actuator.py); the flat state (snapshot,
+restore, copies) of both knee actuator models."""
+import copy
 import math
+import pickle
 
 import numpy as np
 import pytest
@@ -8,9 +11,10 @@ from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.validation import validate_fmu
 
+from plant.ideal_actuator import IdealActuatorParams, IdealKneeActuator
 from plant.params import ParameterError
 from plant.vsa import (E_EL1, E_EL2, E_KNEE, E_LOSS1, E_LOSS2, E_PORT1, E_PORT2, E_STOP,
-                       VsaKneeActuator, VsaParams, lever_stiffness,
+                       ENERGY_NAMES, VsaKneeActuator, VsaParams, lever_stiffness,
                        lever_stiffness_derivative, pivot_for_stiffness)
 from tests.fmu_host import Instance
 
@@ -124,15 +128,20 @@ def _commands(k):
             [BETA0 - 0.4 * (math.sin(5.0 * t) > 0.0), BETA0 + 0.1 * math.sin(11.0 * t)])
 
 
-def test_result_does_not_depend_on_the_communication_step():
+@pytest.mark.parametrize("substeps_per_step", [1, 2, 5])
+def test_result_does_not_depend_on_the_communication_step(substeps_per_step):
+    """1 ms steps against steps of 1, 2 or 5 sub-steps of 50 µs (multiples of the sub-step)."""
     coarse, fine = model(), model()
     beta, dbeta = np.array([BETA0 - 0.05, BETA0 + 0.03]), np.array([1.5, -0.7])
+    h_fine = substeps_per_step * coarse.params.substep
+    n_fine = round(1e-3 / h_fine)
     for k in range(300):
         zeta_cmd, beta_eq_cmd = _commands(k)
         b0 = beta + dbeta * 1e-3 * k             # a knee angle linear in time
         coarse.step(1e-3, zeta_cmd, beta_eq_cmd, b0, dbeta)
-        for j in range(10):
-            fine.step(1e-4, zeta_cmd, beta_eq_cmd, b0 + dbeta * 1e-4 * j, dbeta)
+        for j in range(n_fine):
+            fine.step(h_fine, zeta_cmd, beta_eq_cmd, b0 + dbeta * h_fine * j, dbeta)
+    assert coarse.time == pytest.approx(fine.time, rel=1e-12)
     for name in ("p", "dp", "beta_eq", "dbeta_eq"):
         a, b = getattr(coarse, name), getattr(fine, name)
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-9 * np.abs(a).max())
@@ -168,6 +177,36 @@ def test_motor_work_equals_stored_energy_plus_losses():
     np.testing.assert_allclose(e[:, E_PORT1] + e[:, E_PORT2],
                                actuator.spring_energy(beta) - spring0 + e[:, E_KNEE],
                                rtol=0, atol=1e-6)
+
+
+def test_holding_a_deflected_knee_is_a_steady_state_that_costs_joule_heat():
+    """At rest on the commands with the knee held deflected, both drives hold the spring
+    load: nothing moves, no mechanical work is done, and each motor's electrical power is
+    the Joule heat R i² of its holding current, i1 = F_p/(G1 k_t1), i2 = ζ φ/(N2 k_t2)."""
+    zeta_cmd, phi = 700.0, np.array([0.05, -0.03])
+    actuator = model(zeta_cmd=zeta_cmd)
+    params = actuator.params
+    p0, beta = actuator.p.copy(), BETA0 - phi
+    h, n = 1e-3, 200
+    run(actuator, h, n, [zeta_cmd] * 2, [BETA0] * 2, beta)
+    np.testing.assert_allclose(actuator.p, p0, rtol=1e-12)
+    np.testing.assert_allclose(actuator.beta_eq, BETA0, rtol=1e-12)
+    np.testing.assert_allclose(np.abs(actuator.dp).max() + np.abs(actuator.dbeta_eq).max(), 0.0,
+                               atol=1e-12)
+    zeta = actuator.zeta
+    force_p = -0.5 * lever_stiffness_derivative(params, p0) * phi ** 2
+    i1 = force_p / (params.pivot_gain * params.m1_kt)
+    i2 = zeta * phi / (params.gear2_ratio * params.m2_kt)
+    assert np.all(np.abs(i2) < params.m2_i_max)     # held, not back-driven
+    powers = actuator.mean_powers(h)
+    np.testing.assert_allclose(powers["el1"], params.m1_R * i1 ** 2, rtol=1e-9)
+    np.testing.assert_allclose(powers["el2"], params.m2_R * i2 ** 2, rtol=1e-9)
+    np.testing.assert_allclose(powers["loss1"], powers["el1"], rtol=1e-9)
+    np.testing.assert_allclose(powers["loss2"], powers["el2"], rtol=1e-9)
+    for name in ("port1", "port2", "knee", "stop"):
+        np.testing.assert_allclose(actuator.energies[:, ENERGY_NAMES.index(name)], 0.0,
+                                   atol=1e-9)
+    assert actuator.time == pytest.approx(n * h, rel=1e-12)
 
 
 def test_equilibrium_tracks_against_the_spring_load():
@@ -218,6 +257,57 @@ def test_leg_retraction_power_is_of_the_order_of_the_paper():
     peak, beta_eq, beta = leg_retraction()
     assert 30.0 < peak < 400.0                          # measured 98 W
     assert beta_eq == pytest.approx(math.radians(137.5), abs=1e-3)
+
+
+# ---------------------------------------------------------------------- state
+# Both knee actuator models keep their whole state in one flat array (snapshot/restore).
+ACTUATORS = {"vsa": model,
+             "ideal_lag": lambda: IdealKneeActuator(IdealActuatorParams(tau=0.02),
+                                                    [ZETA0] * 2, [BETA0] * 2)}
+
+
+def _drive(actuator, k0, n):
+    """n steps of 1 ms from step k0 on; returns the outputs and the state after each."""
+    rows = []
+    for k in range(k0, k0 + n):
+        zeta_cmd, beta_eq_cmd = _commands(k)
+        t = 1e-3 * k
+        actuator.step(1e-3, zeta_cmd, beta_eq_cmd, [BETA0 - 0.1 * math.sin(8.0 * t), BETA0],
+                      [0.8 * math.cos(8.0 * t), 0.2])
+        rows.append(np.concatenate([*actuator.outputs(zeta_cmd, beta_eq_cmd),
+                                    actuator.snapshot()]))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("kind", ACTUATORS)
+def test_restore_puts_back_the_whole_state(kind):
+    actuator = ACTUATORS[kind]()
+    _drive(actuator, 0, 60)
+    snap = actuator.snapshot()
+    first = _drive(actuator, 60, 40)
+    assert not np.array_equal(actuator.snapshot(), snap)    # the snapshot is a copy
+    for _ in range(2):                                      # restorable more than once
+        actuator.restore(snap)
+        np.testing.assert_array_equal(_drive(actuator, 60, 40), first)
+    with pytest.raises(ValueError, match="snapshot has shape"):
+        actuator.restore(snap[:-1])
+
+
+@pytest.mark.parametrize("kind", ACTUATORS)
+def test_copies_are_independent_and_their_attributes_follow_their_own_state(kind):
+    actuator = ACTUATORS[kind]()
+    _drive(actuator, 0, 30)
+    for clone in (copy.deepcopy(actuator), pickle.loads(pickle.dumps(actuator))):
+        before = actuator.snapshot()
+        np.testing.assert_array_equal(clone.snapshot(), before)
+        _drive(clone, 30, 20)
+        np.testing.assert_array_equal(actuator.snapshot(), before)
+        clone.beta_eq = [1.0, 2.0]                          # attributes write the state,
+        clone.beta_eq[1] += 0.5                             # also through the view
+        assert clone.outputs([ZETA0] * 2, [BETA0] * 2)[1].tolist() == [1.0, 2.5]
+        np.testing.assert_array_equal(actuator.snapshot(), before)
+    if kind == "vsa":
+        assert actuator.time == pytest.approx(0.03) and clone.time == pytest.approx(0.05)
 
 
 # ---------------------------------------------------------------------- the FMU, mode 1
