@@ -21,6 +21,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import fcntl
+import hashlib
+import os
 import re
 import shutil
 import sys
@@ -29,6 +32,7 @@ import zipfile
 from pathlib import Path
 from typing import Iterable, Optional
 
+import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 FMUS_DIR = Path(__file__).resolve().parent
@@ -44,6 +48,7 @@ FMU_SCRIPTS: dict[str, tuple[str, list[str]]] = {
 }
 
 VENDORABLE_PACKAGES = ("plant", "controller")
+ALWAYS_VENDORED = ("plant",)   # fmus/base.py runs plant.component
 
 
 def _store_default_references(vendored: Path):
@@ -95,6 +100,45 @@ def build_fmu(name: str, script: str | Path, packages: Iterable[str], dest: str 
     return fmu
 
 
+# --- the content-addressed cache of built FMUs ----------------------------------------------
+def cache_root() -> Path:
+    """$VSKWALK_CACHE, else ~/.cache/vskwalk."""
+    return Path(os.environ.get("VSKWALK_CACHE") or Path.home() / ".cache" / "vskwalk")
+
+
+def sources_digest() -> str:
+    """A hash of everything a built FMU is made of: the FMU scripts, the vendorable
+    packages, the build itself and the pythonfmu version."""
+    digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    files = sorted(FMUS_DIR.glob("*.py"))
+    for package in VENDORABLE_PACKAGES:
+        files += sorted((PROJECT_ROOT / package).rglob("*.py"))
+    for path in files:
+        digest.update(str(path.relative_to(PROJECT_ROOT)).encode() + b"\0")
+        digest.update(path.read_bytes() + b"\0")
+    return digest.hexdigest()[:20]
+
+
+def cached_fmus(names: Optional[Iterable[str]] = None) -> Path:
+    """The folder of built FMUs for the current sources (default: all of :data:`FMU_SCRIPTS`),
+    building only those missing: ``<cache_root>/built/<sources digest>/<name>.fmu``. Builds
+    go to a temporary file renamed into place under a lock, so concurrent runs share one
+    build and never see a partial FMU."""
+    names = list(FMU_SCRIPTS) if names is None else list(names)
+    folder = cache_root() / "built" / sources_digest()
+    missing = [n for n in names if not (folder / f"{n}.fmu").is_file()]
+    if not missing:
+        return folder
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / ".lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        for name in [n for n in missing if not (folder / f"{n}.fmu").is_file()]:
+            with tempfile.TemporaryDirectory(prefix=f".{name}-", dir=folder) as staging:
+                built = build_fmus(staging, [name])[0]
+                os.replace(built, folder / built.name)
+    return folder
+
+
 def vendored_package_name(fmu_name: str) -> str:
     """The package name under which ``fmu_name`` ships the project code."""
     return f"{fmu_name.lower()}_vsk"
@@ -107,7 +151,7 @@ def stage_sources(name: str, script: Path, packages: Iterable[str], staging: Pat
     vendored.mkdir()
     (vendored / "__init__.py").write_text(f'"""vskwalk code vendored into the {name} FMU."""\n')
     shutil.copy2(FMUS_DIR / "base.py", vendored / "base.py")
-    for source_package in packages:
+    for source_package in dict.fromkeys([*ALWAYS_VENDORED, *packages]):
         if source_package not in VENDORABLE_PACKAGES:
             raise BuildError(f"cannot vendor {source_package!r}; only {VENDORABLE_PACKAGES}")
         shutil.copytree(PROJECT_ROOT / source_package, vendored / source_package,

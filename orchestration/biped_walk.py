@@ -1,11 +1,11 @@
 """Experiments ``biped-passive`` (paper Fig. 11) and ``biped-walk`` (Figs. 12–14).
 
-Each runs on the three FMUs (BipedController, KneeActuator, BipedPlant) under the master
-(``run_cosim``) or monolithically (``run_monolithic``): plant, controller and knee actuator
-in one process, advanced exactly as the master advances the FMUs (``orchestration.monolithic.
-BipedLoop``: grid h = 1 ms, Gauss–Seidel order controller, actuator, plant, touch-downs and
-lift-offs located by rollback). The two agree to the last bit. Steps, VLOs and speeds are
-read afterwards from the recorded plant outputs. See docs/biped_walk.md.
+Each runs the three components (BipedController, KneeActuator, BipedPlant) of
+:func:`biped_system` under the master: as FMUs (``run_cosim``) or in-process
+(``run_biped``, the monolithic run: the same master without FMI; grid h = 1 ms, Gauss–Seidel
+order controller, actuator, plant, touch-downs and lift-offs located by rollback). The two
+agree to the last bit. Steps, VLOs and speeds are read afterwards from the recorded plant
+outputs. See docs/biped_walk.md.
 """
 from __future__ import annotations
 
@@ -22,7 +22,6 @@ from controller.biped_controller import (
     INPUT_NAMES,
     LEFT,
     RIGHT,
-    BipedController,
     BipedControlParams,
     min_jerk,
     retraction,
@@ -30,12 +29,10 @@ from controller.biped_controller import (
 from controller.references import FourierReference, design_matrix, impact_shape, reference_record
 from controller.stiffness_law import REGIME_OFF
 from plant import biped_model as bm
-from plant.biped import BipedSimulator
 from plant.biped_model import BipedParams, leg_length
-from plant.ideal_actuator import IdealActuatorParams, IdealKneeActuator
-from plant.vsa import VsaKneeActuator, VsaParams
+from plant.components import biped_parameters_for
 
-from .monolithic import BipedLoop, run_located
+from .master import run
 from .results import CosimResult
 from .system import EventSpec
 
@@ -102,28 +99,11 @@ def vlo_start(params: BipedParams, cp: BipedControlParams, start: Start):
     return s, rho
 
 
-def make_controller(cp: BipedControlParams, start: Start, reference=None) -> BipedController:
-    ctrl = BipedController(cp, reference)
-    ctrl.start_single_support(LEFT, start.alpha_lo, start.theta_lo, start.x0)
-    return ctrl
-
-
 # --- the sampled-data loop ----------------------------------------------------------------
 # touch-downs and lift-offs: the contact gaps' zero crossings, as the system file declares them
 BIPED_EVENTS = (EventSpec("plant", "ev_touchdown", -1), EventSpec("plant", "ev_liftoff", 1))
 
 
-def knee_actuator(control: BipedControlParams, vsa: dict | None = None):
-    """The knee actuators of the experiments: ideal (ζ clipped to [0, ζ0 + u_max]) or, with
-    ``vsa`` (VsaParams overrides), the vsaUT-II model; both start at rest at ζ0, β0."""
-    cmd, beta_eq = np.full(2, control.zeta0), np.full(2, control.beta0)
-    if vsa is None:
-        return IdealKneeActuator(IdealActuatorParams(control.zeta0, 0.0,
-                                                     control.zeta0 + control.u_max), cmd, beta_eq)
-    return VsaKneeActuator(VsaParams(**vsa), cmd, beta_eq)
-
-
-# --- gait events from the plant outputs ---------------------------------------------------
 def vlo_times(data) -> list[tuple[float, str]]:
     """VLOs (x − c_stance changing sign in single support, the time interpolated linearly)
     on the recorded points: (time, "vlo_left" | "vlo_right")."""
@@ -285,26 +265,23 @@ REFERENCE_HARMONICS = 10
 REFERENCE_STEP = 0
 
 
-def run_monolithic(control: BipedControlParams, reference: FourierReference | None = None,
-                   stop_time: float = WALK_STOP, start: Start = PASSIVE_START,
-                   params: BipedParams | None = None, step: float = 1e-3,
-                   sim_options: dict | None = None, locate_events: bool = True,
-                   vsa: dict | None = None) -> CosimResult:
-    """A biped experiment in one process, mirroring ``run_cosim`` on the same system: the
-    master's stepping on ``BipedLoop`` (grid k·step, touch-downs and lift-offs located by
+def run_biped(control: BipedControlParams, reference: FourierReference | None = None,
+              stop_time: float = WALK_STOP, start: Start = PASSIVE_START,
+              params: BipedParams | None = None, locate_events: bool = True,
+              vsa: dict | None = None, fmu_dir=None, backend="local") -> CosimResult:
+    """A biped experiment: :func:`biped_system` under the master, in-process by default
+    (``backend="fmi"``: the FMUs in ``fmu_dir``); touch-downs and lift-offs located by
     rollback or logged at the grid, the controller sampled at every point; stops at a
-    fall)."""
-    params = params or BipedParams()
-    state, _ = vlo_start(params, control, start)
-    sim = BipedSimulator(params, state, **(SIM_OPTIONS if sim_options is None else sim_options))
-    loop = BipedLoop(sim, make_controller(control, start, reference), knee_actuator(control, vsa))
-    return run_located(loop, stop_time, step, BIPED_EVENTS, locate_events)
+    fall."""
+    system = biped_system(control, reference, stop_time, start=start, params=params, vsa=vsa)
+    return run(system, fmu_dir, stop_time=stop_time, locate_events=locate_events,
+               backend=backend)
 
 
 def run_passive(stop_time: float = PASSIVE_STOP, start: Start = PASSIVE_START,
                 control: BipedControlParams = PASSIVE_CONTROL, **options) -> CosimResult:
     """``biped-passive`` (Fig. 11): constant knee stiffness ζ0, hip swing and retraction only."""
-    return run_monolithic(control, None, stop_time, start, **options)
+    return run_biped(control, None, stop_time, start, **options)
 
 
 def passive_reference(passive: CosimResult, index: int = REFERENCE_STEP,
@@ -317,7 +294,7 @@ def run_walk(reference: FourierReference, stop_time: float = WALK_STOP,
              start: Start = PASSIVE_START, control: BipedControlParams = WALK_CONTROL,
              **options) -> CosimResult:
     """``biped-walk`` (Figs. 12–14): the S-SLIP stiffness law on with ``reference``."""
-    return run_monolithic(control, reference, stop_time, start, **options)
+    return run_biped(control, reference, stop_time, start, **options)
 
 
 # --- summaries ----------------------------------------------------------------------------
@@ -556,8 +533,6 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
     plant started at ``vlo_start``; ``vsa`` (VsaParams overrides) selects the vsaUT-II knee
     actuators (KneeActuator mode 1); ``params`` other than the defaults become BipedPlant
     parameters."""
-    from fmus.biped_plant import parameters_for
-
     from .system import system_from_dict
     params = params or BipedParams()
     _check_controller_fmu_takes(control)
@@ -588,7 +563,7 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
                 "beta_eq_cmd_left": control.beta0, "beta_eq_cmd_right": control.beta0,
                 **{f"vsa_{k}": v for k, v in (vsa or {}).items()}}},
             {"name": "plant", "fmu": "BipedPlant.fmu", "parameters": {
-                "state0": json.dumps([float(v) for v in state0]), **parameters_for(params),
+                "state0": json.dumps([float(v) for v in state0]), **biped_parameters_for(params),
                 "rtol": SIM_OPTIONS["rtol"], "atol": SIM_OPTIONS["atol"]}}],
         "connections": connections,
         "events": [{"instance": e.instance, "variable": e.variable, "direction": e.direction}
@@ -617,9 +592,8 @@ def run_cosim(fmu_dir, control: BipedControlParams, reference=None, stop_time=WA
               locate_events: bool = True, vsa: dict | None = None) -> CosimResult:
     """A biped experiment on the three FMUs under the master (touch-downs and lift-offs
     located and logged)."""
-    from .master import run
-    system = biped_system(control, reference, stop_time, start=start, params=params, vsa=vsa)
-    return run(system, fmu_dir, stop_time=stop_time, locate_events=locate_events)
+    return run_biped(control, reference, stop_time, start, params, locate_events, vsa,
+                     fmu_dir, backend="fmi")
 
 
 # --- the experiments as the CLI runs them ---------------------------------------------------
@@ -652,18 +626,15 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
         raise ValueError(f"actuator must be one of {sorted(KNEE_ACTUATORS)}, got {actuator!r}")
     out = Path(out_dir)
 
-    def run(control, ref, t_end):
-        """(result, the system run or mirrored)"""
+    def run_one(control, ref, t_end):
+        """(result, the system run)"""
         vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
         system = biped_system(control, ref, t_end, vsa=vsa)
-        if fmu_dir is None:
-            return run_monolithic(control, ref, t_end, locate_events=locate_events,
-                                  vsa=vsa), system
-        return run_cosim(fmu_dir, control, ref, t_end, locate_events=locate_events,
-                         vsa=vsa), system
+        return run(system, fmu_dir, stop_time=t_end, locate_events=locate_events,
+                   backend="local" if fmu_dir is None else "fmi"), system
 
     passive_stop = (stop_time or PASSIVE_STOP) if kind == "biped-passive" else PASSIVE_STOP
-    passive, system = run(PASSIVE_CONTROL, None, passive_stop) if (
+    passive, system = run_one(PASSIVE_CONTROL, None, passive_stop) if (
         kind == "biped-passive" or reference is None) else (None, None)
     report = None
     if passive is not None:
@@ -682,7 +653,7 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
                      "(dashed: VLO, shaded: reference step)",
                      (ff[reference_step][0], ff[reference_step + 1][0]))
     else:
-        result, system = run(dataclasses.replace(WALK_CONTROL, eps=eps), reference,
+        result, system = run_one(dataclasses.replace(WALK_CONTROL, eps=eps), reference,
                              stop_time or WALK_STOP)
         summary = summarize(result, report)
         write_outputs(result, out)

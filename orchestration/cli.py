@@ -154,12 +154,12 @@ def resolve_system(name_or_path: str) -> Path:
 
 
 def fmus_for(fmu_dir: Path | None) -> Path:
-    """The given FMU folder, or a fresh build into build/fmus (a build takes < 1 s)."""
+    """The given FMU folder, or the cached build of the current sources (built only when
+    they changed, fmus.build.cached_fmus)."""
     if fmu_dir is not None:
         return fmu_dir
-    from fmus.build import build_fmus
-    build_fmus(DEFAULT_FMU_DIR)
-    return DEFAULT_FMU_DIR
+    from fmus.build import cached_fmus
+    return cached_fmus()
 
 
 def add_cosim_args(p: argparse.ArgumentParser):
@@ -274,8 +274,6 @@ def add_biped_args(p: argparse.ArgumentParser):
     p.add_argument("--actuator", choices=("vsa", "ideal"), default="vsa",
                    help="biped-walk: knee actuators, vsaUT-II model as in the paper (default; "
                         "KneeActuator mode 1) or ideal (mode 0)")
-    p.add_argument("--vsa", dest="actuator", action="store_const", const="vsa",
-                   help=argparse.SUPPRESS)   # the default since the vsaUT-II walk works
     p.add_argument("--eps", type=float, default=None,
                    help="biped-walk: height-control zone eps (m); default 0.2, paper 0.1")
     p.add_argument("--fmu-dir", type=Path, default=None)

@@ -1,7 +1,7 @@
 """Continuous-time controlled S-SLIP: the knee-stiffness law inside the ODE (h → 0 limit).
 
-The sampled-data loop (``orchestration.monolithic.run_sslip``, equal to the co-simulation to
-round-off) holds u over each communication step h. Here u is recomputed at every evaluation
+The sampled-data loop (the master over the StiffnessController, KneeActuator and SslipPlant
+components) holds u over each communication step h. Here u is recomputed at every evaluation
 of the right-hand side instead, so this run is the limit h → 0 of that loop:
 
     q̇ = v,   m v̇ = −m g ŷ + Σ_i ζ_i w_i(q),   ζ_i = clip(ζ0 + u_i(q, v)),   w_i = −∂φ_i/∂q
@@ -278,8 +278,8 @@ def run_continuous(params: SslipParams, y0: float, vx0: float, vy0: float, alpha
     passive plant with ζ = ζ0.
 
     ``controller`` is deep-copied (the caller's object is not advanced). ``zeta_bounds``
-    clip ζ0 + u like the ideal actuator, default (law.lower, law.upper). Columns as
-    ``run_sslip``: ``plant.*`` (every SslipSimulator output, with the stiffness applied at
+    clip ζ0 + u like the ideal actuator, default (law.lower, law.upper). Columns named as
+    the master's: ``plant.*`` (every SslipSimulator output, with the stiffness applied at
     that instant) and ``controller.*``; ``result.logs["continuous"]`` holds counters.
     """
     stop_time = check_positive("stop_time", stop_time)

@@ -1,11 +1,13 @@
-"""Event detection and location shared by the master and the monolithic references.
+"""Event detection and location of the master.
 
-Both locate an event the same way on the same values, so a monolithic run can reproduce a
-co-simulation's communication points to round-off: a declared indicator fires on a sign
-change in its direction (a discrete output on any change), and the earliest crossing in a
-step is bracketed by Illinois iteration, with bisection as the fallback.
+A declared indicator fires on a sign change in its direction (a discrete output on any
+change), and the earliest crossing in a step is bracketed: first at the event times the
+instances located themselves (hints), then by Illinois iteration, with bisection as the
+fallback.
 """
 from __future__ import annotations
+
+import math
 
 from .results import EventRecord
 
@@ -42,18 +44,27 @@ class Bracket:
     """[a, b] around the earliest event of a step that began at t_start.
 
     Invariant: no watch fired between t_start and a; some fired between t_start
-    and b. Trial points come from Illinois (regula falsi that halves the stale
-    end's value when the same end is kept twice) on the earliest Real
-    indicator, from bisection for discrete outputs, and from bisection when two
-    Illinois steps fail to halve the bracket.
+    and b. The first trial points straddle the earliest hint h (an event time an
+    instance reports having located inside the step) at h -/+ tol/4, which closes the
+    bracket in two trials when the hint is right. Then trial points come from Illinois
+    (regula falsi that halves the stale end's value when the same end is kept twice) on
+    the earliest Real indicator, from bisection for discrete outputs, and from bisection
+    when two Illinois steps fail to halve the bracket.
     """
 
-    def __init__(self, a, b, before, after, watches, tol):
+    def __init__(self, a, b, before, after, watches, tol, hints=()):
         self.a, self.b, self.before, self.watches, self.tol = a, b, before, watches, tol
         self.left, self.right = before, after
         self._width_mark, self._streak, self._bisect_next = b - a, 0, False
         self._last_side = None
         self._choose_target()
+        inside = sorted(h for h in hints if math.isfinite(h) and a < h <= b)
+        self._hint_trials = ([t for t in (inside[0] - 0.25 * tol, inside[0] + 0.25 * tol)
+                              if a < t < b] if inside else [])
+
+    @property
+    def converged(self) -> bool:
+        return self.b - self.a < self.tol
 
     def fired_at(self, values) -> list[int]:
         return [i for i, w in enumerate(self.watches) if w.fired(self.before[i], values[i])]
@@ -67,6 +78,8 @@ class Bracket:
         self._last_side = None
 
     def next_trial(self) -> float:
+        if self._hint_trials:
+            return self._hint_trials[0]
         a, b = self.a, self.b
         if self.target is None or self._bisect_next or self._fa == self._fb:
             return 0.5 * (a + b)
@@ -78,6 +91,10 @@ class Bracket:
         """Shrink the bracket with the values at ``trial``; True if trial became b."""
         was_bisection = self.target is None or self._bisect_next
         fired = bool(self.fired_at(values))
+        hint_trial = bool(self._hint_trials) and trial == self._hint_trials[0]
+        if hint_trial:
+            self._hint_trials = [] if fired else self._hint_trials[1:]
+            was_bisection = True
         if fired:
             self.b, self.right = trial, values
         else:
@@ -87,6 +104,8 @@ class Bracket:
             self._choose_target()
         elif self.target is not None:
             self._illinois_update("b" if fired else "a", values[self.target])
+            if hint_trial:
+                self._last_side = None
         self._update_fallback(was_bisection)
         return fired
 

@@ -2,9 +2,9 @@
 
 The controlled S-SLIP starts at the slow natural gait's VLO (Fr 0.259, α0 70°), is commanded
 to the fast gait (Fr 0.457, α0 65°) at x = 1.0 m and back to the slow gait at x = 5.5 m; the
-three FMUs (StiffnessController, KneeActuator, SslipPlant) run under the master
-(``orchestration/systems/sslip_gait_switch.json``), or the monolithic reference with
-``monolithic=True``.
+three components (StiffnessController, KneeActuator, SslipPlant) run under the master
+(``orchestration/systems/sslip_gait_switch.json``) as FMUs, or in-process (the monolithic
+run: the same master and components without FMI).
 """
 from __future__ import annotations
 
@@ -14,14 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.gait_controller import GaitSchedule, StiffnessController
-from controller.references import FAST_GAIT, SLOW_GAIT, reference_for
-from controller.stiffness_law import LawParams
-from plant.params import SslipParams
-from plant.sslip import SslipSimulator
+from controller.references import FAST_GAIT, SLOW_GAIT
+from plant.params import PAPER_SSLIP, SslipParams
 
 from .master import run
-from .monolithic import run_sslip
 from .system import load_system
 
 SYSTEM = Path(__file__).resolve().parent / "systems" / "sslip_gait_switch.json"
@@ -48,31 +44,27 @@ class Scenario:
                 "switch_method": ("blend", "abrupt").index(self.switch_method)}
 
 
-PAPER_PARAMS = SslipParams.from_normalised(0.224, math.radians(170))
+PAPER_PARAMS = PAPER_SSLIP
 
 
-def run_cosim(scenario: Scenario, fmu_dir, event_tol=1e-9, locate_events=True):
+def scenario_system(scenario: Scenario):
+    """The shipped gait-switch system with the scenario's controller settings."""
     system = load_system(SYSTEM)
     system.component("controller").parameters.update(scenario.controller_parameters())
-    return run(system, fmu_dir, stop_time=scenario.stop_time, step=scenario.step,
-               event_tol=event_tol, locate_events=locate_events)
+    return system
 
 
-def paper_controller(scenario: Scenario, params: SslipParams = PAPER_PARAMS):
-    refs = {spec.name: reference_for(spec, params) for spec in (SLOW_GAIT, FAST_GAIT)}
-    law = LawParams(params.m, params.g, params.lam1, params.lam2, params.beta0, params.zeta0)
-    schedule = GaitSchedule([refs[g.name] for g in scenario.gaits], list(scenario.switch_x),
-                            scenario.blend_steps, scenario.switch_method, scenario.blend_curve)
-    return StiffnessController(law, schedule), refs
+def run_cosim(scenario: Scenario, fmu_dir=None, event_tol=1e-9, locate_events=True,
+              backend="fmi"):
+    """The scenario on the FMUs in ``fmu_dir`` (``backend="local"``: in-process)."""
+    return run(scenario_system(scenario), fmu_dir, stop_time=scenario.stop_time,
+               step=scenario.step, event_tol=event_tol, locate_events=locate_events,
+               backend=backend)
 
 
-def run_monolithic(scenario: Scenario, params: SslipParams = PAPER_PARAMS):
-    controller, _ = paper_controller(scenario, params)
-    start = SLOW_GAIT.find().to_si(params.m, params.lam1, params.lam2, params.g)
-    sim = SslipSimulator(params, start["y0"], start["vx0"], start["vy0"], SLOW_GAIT.alpha0)
-    law = controller.law
-    return run_sslip(sim, scenario.stop_time, scenario.step, controller,
-                     zeta_bounds=(law.lower, law.upper))
+def run_monolithic(scenario: Scenario, event_tol=1e-9, locate_events=True):
+    """The scenario in-process: the same master and components as :func:`run_cosim`."""
+    return run_cosim(scenario, None, event_tol, locate_events, backend="local")
 
 
 # --- summary ------------------------------------------------------------------------------

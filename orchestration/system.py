@@ -65,12 +65,15 @@ class Connection:
 @dataclass
 class EventSpec:
     """A watched output: a Real ``indicator`` (sign change in ``direction``:
-    -1 falling, +1 rising, 0 both) or a ``discrete`` output (any change)."""
+    -1 falling, +1 rising, 0 both) or a ``discrete`` output (any change). ``hint`` names a
+    Real output of the same instance holding the time of the last event the instance
+    located inside its own step (NaN if none): the master tries that time first."""
 
     instance: str
     variable: str
     direction: int = 0
     kind: str = "indicator"
+    hint: str | None = None
 
     @property
     def label(self) -> str:
@@ -136,15 +139,19 @@ class System:
         the offending item otherwise.
         """
         descriptions = {c.name: _read_description(self, c, fmu_dir) for c in self.components}
-        variables = {name: {v.name: v for v in md.modelVariables}
-                     for name, md in descriptions.items()}
+        self.check_variables({name: {v.name: v for v in md.modelVariables}
+                              for name, md in descriptions.items()})
+        return descriptions
+
+    def check_variables(self, variables: dict) -> None:
+        """Check names, causalities and types against ``{instance: {name: variable}}``
+        (anything with ``causality`` and ``type``); ValueError naming the offending item."""
         for component in self.components:
             _check_parameters(component, variables[component.name])
         for connection in self.connections:
             _check_connection(connection, variables)
         for event in self.events:
             _check_event(event, variables[event.instance])
-        return descriptions
 
 
 def split_name(qualified: str) -> tuple[str, str]:
@@ -164,7 +171,8 @@ def system_from_dict(data: dict, base_dir=None) -> System:
                         for c in data["components"]],
             connections=[Connection(c["from"], c["to"]) for c in data.get("connections", [])],
             events=[EventSpec(e["instance"], e["variable"], e.get("direction", 0),
-                              e.get("kind", "indicator")) for e in data.get("events", [])],
+                              e.get("kind", "indicator"), e.get("hint"))
+                    for e in data.get("events", [])],
             ordering=data.get("ordering"),
             algorithm=data.get("algorithm", "gauss-seidel"),
             step=float(data.get("step", 1e-3)),
@@ -219,8 +227,11 @@ def _check_event_structure(system: System, event: EventSpec) -> None:
 
 def _event_to_dict(event: EventSpec) -> dict:
     if event.kind == "discrete":
-        return {"instance": event.instance, "variable": event.variable, "kind": "discrete"}
-    return {"instance": event.instance, "variable": event.variable, "direction": event.direction}
+        data = {"instance": event.instance, "variable": event.variable, "kind": "discrete"}
+    else:
+        data = {"instance": event.instance, "variable": event.variable,
+                "direction": event.direction}
+    return {**data, "hint": event.hint} if event.hint else data
 
 
 def _read_description(system: System, component: Component, fmu_dir):
@@ -272,6 +283,10 @@ def _check_event(event: EventSpec, variables: dict) -> None:
     if event.kind == "discrete" and variable.type not in ("Integer", "Boolean", "Enumeration"):
         raise ValueError(f"{what}: a discrete event needs an Integer or Boolean output, "
                          f"not {variable.type}")
+    if event.hint is not None:
+        hint = _lookup(variables, event.instance, event.hint, f"{what} hint")
+        if hint.causality != "output" or hint.type != "Real":
+            raise ValueError(f"{what}: hint {event.hint!r} must be a Real output")
 
 
 # --- SSP export ---------------------------------------------------------------

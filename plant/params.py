@@ -10,10 +10,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .component import ComponentError
+
 G_EARTH = 9.81
 
 
-class ParameterError(ValueError):
+class ParameterError(ComponentError, ValueError):
     """A model parameter outside its valid range; the message names both."""
 
 
@@ -108,3 +110,20 @@ class SslipParams:
 def check_alpha0(alpha0: float) -> float:
     """Angle of attack α0 (rad) in (0°, 90°)."""
     return check_angle_deg("alpha0", alpha0, 0.0, 90.0)
+
+
+@dataclass(frozen=True)
+class VloStart:
+    """A single-support start at VLO (SI units): hip height, velocities, angle of attack."""
+
+    y0: float
+    vx0: float
+    vy0: float
+    alpha0: float
+
+
+# Sec. IV: the paper's S-SLIP (m 80 kg, λ1 = λ2 = 0.5 m, β0 170°, ζ̃ 0.224, so
+# ζ0 = 0.224 m g L0 = 175.126 N m/rad) and the VLO of its slow natural gait (Fr 0.259,
+# α0 70°), as plant.gaits finds it (tests/test_gaits.py checks these digits).
+PAPER_SSLIP = SslipParams.from_normalised(0.224, math.radians(170.0))
+SLOW_GAIT_START = VloStart(0.9617184088363573, 0.8073701987236002, 0.0, math.radians(70.0))

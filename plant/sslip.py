@@ -20,6 +20,13 @@ from .params import SslipParams, check_alpha0, check_finite, check_positive
 LEFT, RIGHT = 0, 1
 
 
+ENERGY_NAMES = ("E_kin", "E_grav", "E_spring", "E_total")
+INDICATOR_NAMES = ("ev_touchdown", "ev_liftoff", "ev_vlo")
+_OUTPUT_INDEX = {name: i for i, name in enumerate(k.OUTPUT_NAMES)}
+_OUTPUT_TYPES = {"phase": int, "stance_leg": int, "leading_leg": int, "outcome": int,
+                 "steps": int, "contact_left": bool, "contact_right": bool}
+
+
 @dataclass(frozen=True)
 class Event:
     time: float
@@ -68,6 +75,7 @@ class SslipSimulator:
         self._ev_t = np.empty(self.EVENT_BUFFER)
         self._ev_code = np.empty(self.EVENT_BUFFER, dtype=np.int64)
         self._ev_state = np.empty((self.EVENT_BUFFER, 4))
+        self._out = np.empty(k.N_OUTPUTS)
 
     def _check_start(self):
         L1 = self.leg_length(0)
@@ -217,67 +225,25 @@ class SslipSimulator:
     def knee_stiffness(self) -> tuple[float, float]:
         return float(self.hs[k.H_ZETA_L]), float(self.hs[k.H_ZETA_R])
 
-    # --- energies (Sec. II-B) -----------------------------------------------------------
-    def energies(self) -> dict[str, float]:
-        """Kinetic K = ½ pᵀM⁻¹p, gravitational m g y, spring Σ ½ ζ_i (β0 − β_i)², total H."""
-        p = self.params
-        e_kin = 0.5 * p.m * (self.vx ** 2 + self.vy ** 2)
-        e_grav = p.m * p.g * self.y
-        zetas = self.knee_stiffness()
-        e_spring = sum(0.5 * z * (p.beta0 - b) ** 2 for z, b in zip(zetas, self.knee_angles()))
-        return {"E_kin": e_kin, "E_grav": e_grav, "E_spring": e_spring,
-                "E_total": e_kin + e_grav + e_spring}
-
-    # --- event indicators (DESIGN contract, continuous at their own events) ---------------
-    def event_indicators(self) -> dict[str, float]:
-        """ev_touchdown, ev_liftoff, ev_vlo: each crosses zero in its watched direction only at
-        its own event, and is continuous there, so a master can locate it by regula falsi.
-
-        ev_touchdown = y − y_td in SS, min(y − y_td, 0) in DS        (watch falling)
-        ev_liftoff   = L_trailing − L0 in DS, distance to the foot that
-                       lifted last minus L0 (≥ 0) in SS, +1 before any (watch rising)
-        ev_vlo       = x − c_1 in SS and DS (jumps down at lift-off)  (watch rising)
-        All are +1 once the motion has failed.
-        """
-        if not self.running:
-            return {"ev_touchdown": 1.0, "ev_liftoff": 1.0, "ev_vlo": 1.0}
-        L0 = self.params.L0
-        dy = self.y - self.y_td
-        c1 = float(self.hs[k.H_C1])
-        if self.phase == k.PHASE_DS:
-            return {"ev_touchdown": min(dy, 0.0), "ev_liftoff": self.leg_length(0) - L0,
-                    "ev_vlo": self.x - c1}
-        c_lifted = float(self.hs[k.H_C_LIFTED])
-        lifted = 1.0 if math.isnan(c_lifted) else max(
-            math.hypot(self.x - c_lifted, self.y) - L0, 0.0)
-        return {"ev_touchdown": dy, "ev_liftoff": lifted, "ev_vlo": self.x - c1}
+    # --- outputs (DESIGN contract; plant.sslip_kernel.outputs) ---------------------------
+    def output_array(self) -> np.ndarray:
+        """Every plant output, in the order of ``plant.sslip_kernel.OUTPUT_NAMES``."""
+        k.outputs(self.hs, self.P, self._out)
+        return self._out
 
     def outputs(self) -> dict[str, float]:
-        """Every plant output of the DESIGN contract (SI units), all finite.
+        """Every plant output of the DESIGN contract (SI units), all finite: positions,
+        velocities, feet, knee angles and rates (eq. 4), leg lengths (eq. 3), phase and
+        roles, energies (Sec. II-B) and event indicators (``plant.sslip_kernel.outputs``)."""
+        return {name: _OUTPUT_TYPES.get(name, float)(value)
+                for name, value in zip(k.OUTPUT_NAMES, self.output_array())}
 
-        The massless swing leg "disappears" (Sec. II-A): its knee reads β0, its length L0 and
-        its foot the place where it last left the ground (the stance foot before any lift-off).
-        """
-        feet = list(self.foot_positions())
-        lifted = float(self.hs[k.H_C_LIFTED])
-        contact = [not math.isnan(c) for c in feet]
-        for leg in (LEFT, RIGHT):
-            if not contact[leg]:
-                feet[leg] = lifted if not math.isnan(lifted) else float(self.hs[k.H_C1])
-        beta_left, beta_right = self.knee_angles()
-        dbeta_left, dbeta_right = self.knee_rates()
-        lengths = [self.params.L0, self.params.L0]
-        for role, _ in self.loaded_feet():
-            lengths[self.physical_leg(role)] = self.leg_length(role)
-        out = {"x": self.x, "y": self.y, "vx": self.vx, "vy": self.vy,
-               "c_left": feet[0], "c_right": feet[1],
-               "contact_left": contact[0], "contact_right": contact[1],
-               "beta_left": beta_left, "beta_right": beta_right,
-               "dbeta_left": dbeta_left, "dbeta_right": dbeta_right,
-               "L_left": lengths[0], "L_right": lengths[1],
-               "phase": self.phase, "stance_leg": self.stance_leg,
-               "leading_leg": self.leading_leg, "outcome": int(self.hs[k.H_OUTCOME]),
-               "steps": self.liftoffs, "alpha0": self.alpha0, "y_td": self.y_td}
-        out.update(self.energies())
-        out.update(self.event_indicators())
-        return out
+    def energies(self) -> dict[str, float]:
+        """Kinetic K = ½ pᵀM⁻¹p, gravitational m g y, spring Σ ½ ζ_i (β0 − β_i)², total H."""
+        values = self.output_array()
+        return {name: float(values[_OUTPUT_INDEX[name]]) for name in ENERGY_NAMES}
+
+    def event_indicators(self) -> dict[str, float]:
+        """ev_touchdown, ev_liftoff, ev_vlo (see ``plant.sslip_kernel.outputs``)."""
+        values = self.output_array()
+        return {name: float(values[_OUTPUT_INDEX[name]]) for name in INDICATOR_NAMES}

@@ -390,3 +390,76 @@ def advance(hs, P, t_end, stop_mode, ev_t, ev_code, ev_state):
         if stop_mode == STOP_AT_EVENT:
             break
     return n
+
+
+# --- contract outputs (DESIGN), in the order of OUTPUT_NAMES --------------------------------
+OUTPUT_NAMES = ("x", "y", "vx", "vy", "c_left", "c_right", "contact_left", "contact_right",
+                "beta_left", "beta_right", "dbeta_left", "dbeta_right", "L_left", "L_right",
+                "phase", "stance_leg", "leading_leg", "outcome", "steps", "alpha0", "y_td",
+                "E_kin", "E_grav", "E_spring", "E_total", "ev_touchdown", "ev_liftoff",
+                "ev_vlo")
+N_OUTPUTS = len(OUTPUT_NAMES)
+
+
+@njit(cache=True)
+def outputs(hs, P, out):
+    """Every plant output of the DESIGN contract into ``out`` (order of OUTPUT_NAMES).
+
+    The massless swing leg "disappears" (Sec. II-A): its knee reads β0, its length L0, its
+    rate 0 and its foot the place where it last left the ground (the stance foot before any
+    lift-off). Energies as Sec. II-B: K = ½ m |v|², m g y, Σ ½ ζ_i (β0 − β_i)². Event
+    indicators (continuous at their own events, so a master can locate them by regula
+    falsi; +1 once the motion has failed):
+
+        ev_touchdown = y − y_td in SS, min(y − y_td, 0) in DS        (watch falling)
+        ev_liftoff   = L_trailing − L0 in DS, distance to the foot that
+                       lifted last minus L0 (≥ 0) in SS, +1 before any (watch rising)
+        ev_vlo       = x − c_1 in SS and DS (jumps down at lift-off)  (watch rising)
+    """
+    x, y, vx, vy = hs[H_X], hs[H_Y], hs[H_VX], hs[H_VY]
+    lam1, lam2, beta0, L0 = P[P_LAM1], P[P_LAM2], P[P_BETA0], P[P_L0]
+    phase = int(hs[H_PHASE])
+    stance = int(hs[H_STANCE])
+    running = phase == PHASE_SS or phase == PHASE_DS
+    feet = np.full(2, np.nan)
+    betas = np.full(2, beta0)
+    rates = np.zeros(2)
+    lengths = np.full(2, L0)
+    if running:
+        for role in range(2 if phase == PHASE_DS else 1):
+            c = hs[H_C1] if role == 0 else hs[H_C2]
+            leg = stance if role == 0 else 1 - stance
+            length, beta, sb = leg_geometry(x, y, c, lam1, lam2)
+            feet[leg], betas[leg], lengths[leg] = c, beta, length
+            rates[leg] = ((x - c) * vx + y * vy) / (lam1 * lam2 * max(sb, 1e-12))
+    lifted = hs[H_C_LIFTED]
+    for leg in range(2):
+        out[6 + leg] = 0.0 if math.isnan(feet[leg]) else 1.0
+        if math.isnan(feet[leg]):
+            feet[leg] = hs[H_C1] if math.isnan(lifted) else lifted
+    y_td = L0 * math.sin(hs[H_ALPHA])
+    e_kin = 0.5 * P[P_M] * (vx * vx + vy * vy)
+    e_grav = P[P_M] * P[P_G] * y
+    e_spring = (0.5 * hs[H_ZETA_L] * (beta0 - betas[0]) ** 2
+                + 0.5 * hs[H_ZETA_R] * (beta0 - betas[1]) ** 2)
+    out[0], out[1], out[2], out[3] = x, y, vx, vy
+    out[4], out[5] = feet[0], feet[1]
+    out[8], out[9], out[10], out[11] = betas[0], betas[1], rates[0], rates[1]
+    out[12], out[13] = lengths[0], lengths[1]
+    out[14], out[15] = phase, stance
+    out[16] = 1 - stance if phase == PHASE_DS else -1
+    out[17], out[18], out[19], out[20] = hs[H_OUTCOME], hs[H_LIFTOFFS], hs[H_ALPHA], y_td
+    out[21], out[22], out[23] = e_kin, e_grav, e_spring
+    out[24] = e_kin + e_grav + e_spring
+    if not running:
+        out[25] = out[26] = out[27] = 1.0
+        return
+    dy = y - y_td
+    c1 = hs[H_C1]
+    if phase == PHASE_DS:
+        out[25] = min(dy, 0.0)
+        out[26] = leg_geometry(x, y, c1, lam1, lam2)[0] - L0
+    else:
+        out[25] = dy
+        out[26] = 1.0 if math.isnan(lifted) else max(math.hypot(x - lifted, y) - L0, 0.0)
+    out[27] = x - c1

@@ -98,7 +98,7 @@ def test_biped_stands_on_its_knee_actuators_under_the_master(fmu_dir, mode):
 
 def test_parameters_for_round_trips_model_parameters():
     """BipedParams -> FMU parameter values -> the BipedParams the FMU runs."""
-    from fmus.biped_plant import MODEL_PARAMETERS, params_from, parameters_for
+    from plant.components import BIPED_MODEL_PARAMETERS as MODEL_PARAMETERS, biped_params_from as params_from, biped_parameters_for as parameters_for
     from plant.contact import ContactParams
     assert parameters_for(BipedParams()) == {}
     params = BipedParams(b_knee=1.0, m_lower=0.8, contact=ContactParams(k=1e6))

@@ -1,5 +1,5 @@
 """The continuous-time controlled S-SLIP (orchestration.continuous): the h → 0 limit of the
-sampled-data loop that the co-simulation (and its monolithic twin run_sslip) implements."""
+sampled-data loop that the master implements (run here in-process, the monolithic run)."""
 import math
 
 import numpy as np
@@ -9,7 +9,9 @@ from controller.gait_controller import GaitSchedule, StiffnessController
 from controller.references import FAST_GAIT, SLOW_GAIT, reference_for
 from controller.stiffness_law import REGIME_DOUBLE, REGIME_HEIGHT, REGIME_VELOCITY, LawParams
 from orchestration.continuous import run_continuous
-from orchestration.monolithic import run_sslip
+from orchestration.gait_switch import SYSTEM
+from orchestration.master import run
+from orchestration.system import load_system
 from plant import sslip_kernel as k
 from plant.params import SslipParams
 from plant.sslip import SslipSimulator
@@ -28,6 +30,14 @@ def refs():
 def law():
     p = PARAMS
     return LawParams(p.m, p.g, p.lam1, p.lam2, p.beta0, p.zeta0)
+
+
+def sampled_run(stop_time, h):
+    """The sampled-data loop on the slow gait alone: the gait-switch system without switches,
+    in-process."""
+    system = load_system(SYSTEM)
+    system.component("controller").parameters["n_switches"] = 0
+    return run(system, stop_time=stop_time, step=h, backend="local")
 
 
 def slow_controller(refs, law, enabled=True):
@@ -102,10 +112,10 @@ def controlled(refs, law):
     return run_continuous(PARAMS, *VLO, ALPHA0, slow_controller(refs, law), 1.5)
 
 
-def test_columns_are_those_of_run_sslip(controlled, refs, law):
-    sampled = run_sslip(SslipSimulator(PARAMS, *VLO, ALPHA0), 0.01, 1e-3,
-                        slow_controller(refs, law), zeta_bounds=(law.lower, law.upper))
-    assert controlled.data.dtype == sampled.data.dtype
+def test_columns_are_those_of_the_sampled_run(controlled):
+    sampled = sampled_run(0.01, 1e-3)
+    for name in controlled.data.dtype.names:
+        assert controlled.data.dtype[name] == sampled.data.dtype[name], name
     assert controlled.completed
 
 
@@ -148,8 +158,7 @@ def test_sampled_loop_converges_first_order(controlled, refs, law):
     cont = grid_rows(controlled, grid)
     errors = []
     for h in (1e-3, 2.5e-4):
-        res = run_sslip(SslipSimulator(PARAMS, *VLO, ALPHA0), 1.5, h, slow_controller(refs, law),
-                        zeta_bounds=(law.lower, law.upper))
+        res = sampled_run(1.5, h)
         rows = grid_rows(res, grid)
         errors.append((np.max(np.abs(rows["plant.y"] - cont["plant.y"])),
                        np.max(np.abs(rows["plant.vx"] - cont["plant.vx"]))))

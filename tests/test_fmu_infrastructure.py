@@ -62,8 +62,8 @@ def test_vendored_code_is_renamed_and_numba_opt_in(fmu_dir):
     assert f"resources/{package}/base.py" in names
     assert f"resources/{package}/plant/ideal_actuator.py" in names
     assert not any(n.startswith(("resources/plant/", "resources/fmus/")) for n in names)
-    assert f"from {package}.base import VskwalkSlave" in script
-    assert f"from {package}.plant.ideal_actuator import" in script
+    assert f"from {package}.base import ComponentSlave" in script
+    assert f"from {package}.plant.components import KneeActuatorComponent" in script
     assert f"\n{NUMBA_OPT_IN}\n" in jit and "USE_NUMBA = True" not in jit
 
 

@@ -18,7 +18,7 @@ from fmpy.ssp.ssd import read_ssd
 from fmpy.validation import validate_fmu
 from pythonfmu.builder import FmuBuilder
 
-from orchestration import master
+from orchestration.fmi import FmiInstance
 from orchestration.master import CosimInterrupted, run
 from orchestration.results import write_outputs
 from orchestration.system import export_ssp, load_system, system_from_dict
@@ -209,7 +209,7 @@ def test_fmu_terminating_stops_the_run(fmu_dir):
 
 def test_keyboard_interrupt_keeps_the_partial_result(fmu_dir, monkeypatch):
     calls = {"n": 0}
-    original = master._Instance.read_outputs
+    original = FmiInstance.read_outputs
 
     def read_then_interrupt(self):
         calls["n"] += 1
@@ -217,7 +217,7 @@ def test_keyboard_interrupt_keeps_the_partial_result(fmu_dir, monkeypatch):
             raise KeyboardInterrupt
         original(self)
 
-    monkeypatch.setattr(master._Instance, "read_outputs", read_then_interrupt)
+    monkeypatch.setattr(FmiInstance, "read_outputs", read_then_interrupt)
     with pytest.raises(CosimInterrupted) as caught:
         run(ball_system(fmu_dir))
     assert caught.value.result.stop_reason == "interrupted"

@@ -1,4 +1,5 @@
-"""System tests: SslipPlant + KneeActuator under the master vs the monolithic reference."""
+"""System tests: SslipPlant + KneeActuator under the master, as FMUs vs in-process (the
+monolithic run: same master, same components, no FMI)."""
 import math
 
 import numpy as np
@@ -7,22 +8,35 @@ from fmpy.ssp.ssd import read_ssd
 
 from orchestration.cli import SYSTEMS_DIR, main
 from orchestration.master import run
-from orchestration.monolithic import run_sslip
 from orchestration.system import export_ssp, load_system
-from plant.sslip import SslipSimulator
 
 PASSIVE = SYSTEMS_DIR / "sslip_passive.json"
 TEN_STEPS = 5.45  # s: ten steps of the slow gait (T = 0.5414 s) and a bit
 
 
 @pytest.fixture(scope="module")
-def passive_runs(fmu_dir, paper_params):
+def passive_runs(fmu_dir):
     system = load_system(PASSIVE)
     cosim = run(system, fmu_dir, stop_time=TEN_STEPS)
-    p = {c.name: c.parameters for c in system.components}["plant"]
-    sim = SslipSimulator(paper_params, p["y0"], p["vx0"], p["vy0"], p["alpha0_init"])
-    mono = run_sslip(sim, TEN_STEPS, system.step)
+    mono = run(system, stop_time=TEN_STEPS, backend="local")
     return cosim, mono
+
+
+STATE = ("time", "plant.x", "plant.y", "plant.vx", "plant.vy", "plant.phase", "plant.steps")
+
+
+def test_cosimulation_equals_the_in_process_run(passive_runs):
+    """Same master, same components: the FMI layer adds nothing. The state and the events
+    agree to the bit; derived outputs to round-off, because the FMUs here run their kernels
+    as plain Python and this process compiles them (test_fmu_kernels_compiled_with_numba_
+    on_request compares both compiled, to the bit)."""
+    cosim, mono = passive_runs
+    assert cosim.data.dtype == mono.data.dtype
+    for name in STATE:
+        assert np.array_equal(cosim[name], mono[name]), name
+    for name in cosim.data.dtype.names:
+        assert np.allclose(cosim[name], mono[name], rtol=1e-13, atol=1e-13, equal_nan=True), name
+    assert [e.as_row() for e in cosim.events] == [e.as_row() for e in mono.events]
 
 
 def event_times(result, indicator):
@@ -110,6 +124,8 @@ def test_fmu_kernels_compiled_with_numba_on_request(fmu_dir, tmp_path):
         "from orchestration.master import run\n"
         "from orchestration.system import load_system\n"
         f"r = run(load_system({str(PASSIVE)!r}), {str(fmu_dir)!r}, stop_time=0.7)\n"
+        f"m = run(load_system({str(PASSIVE)!r}), stop_time=0.7, backend='local')\n"
+        "assert r.data.dtype == m.data.dtype and r.data.tobytes() == m.data.tobytes()\n"
         "mods = [m for m in sys.modules if m.endswith('_vsk.plant.sslip_kernel')]\n"
         "compiled = all(getattr(sys.modules[m].advance, 'py_func', None) is not None for m in mods)\n"
         "np.save(sys.argv[1], np.column_stack([r['time'], r['plant.y'], r['plant.vx']]))\n"
@@ -118,7 +134,8 @@ def test_fmu_kernels_compiled_with_numba_on_request(fmu_dir, tmp_path):
     out = subprocess.run([sys.executable, "-c", script, str(tmp_path / "r.npy")], env=env,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert out.stdout.split() == ["1", "True"]
+    count, compiled = out.stdout.split()
+    assert int(count) >= 1 and compiled == "True"
     compiled = np.load(tmp_path / "r.npy")
     plain = run(load_system(PASSIVE), fmu_dir, stop_time=0.7)
     assert np.max(np.abs(compiled[:, 1] - plain["plant.y"])) < 1e-12

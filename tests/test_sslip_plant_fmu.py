@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from fmus.sslip_plant import REAL_OUTPUTS
+from plant.components import SSLIP_REAL_OUTPUTS as REAL_OUTPUTS
 from plant.sslip import SslipSimulator
 from tests.conftest import vlo_state_si
 from tests.fmu_host import Instance

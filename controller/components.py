@@ -1,0 +1,303 @@
+"""The controller components: the S-SLIP knee-stiffness controller and the biped controller.
+
+Each is what one FMU runs (``fmus/``) and what a monolithic run executes in-process
+(``orchestration/local.py``): sampled data (``plant.component.SampledController``), the
+outputs computed from the inputs at each communication point (direct feedthrough) and
+held over the step.
+"""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from plant.component import (INPUT, OUTPUT, PARAMETER, ComponentError, SampledController,
+                             boolean, integer, real, string)
+from plant.params import PAPER_SSLIP, SslipParams
+
+from . import references
+from .biped_controller import INPUT_NAMES, BipedControlParams, BipedController
+from .gait_controller import GaitSchedule, StiffnessController
+from .references import FAST_GAIT, SLOW_GAIT, GaitSpec, reference_from_record
+from .stiffness_law import LawParams
+
+# References of the default gaits, fitted when the FMU is built (fmus/build.py); other gaits
+# are found and fitted at initialisation (once per process).
+REFERENCE_STORE = Path(references.__file__).resolve().parent / "references.json"
+_FITTED: dict[str, references.FourierReference] = {}
+
+
+def gait_reference(spec: GaitSpec, params: SslipParams) -> references.FourierReference:
+    """The fitted reference of ``spec`` on ``params``: from the store shipped with an FMU,
+    else fitted once per process."""
+    key = references.reference_key(spec, params)
+    if key not in _FITTED:
+        _FITTED[key] = references.load_or_fit(spec, params, REFERENCE_STORE)
+    return _FITTED[key]
+
+
+# --- S-SLIP knee-stiffness controller (Sec. III-IV) -------------------------------------------
+_Z = PAPER_SSLIP.zeta0
+STIFFNESS_INPUTS = [("x", "m", "hip position"), ("y", "m", "hip height"),
+                    ("vx", "m/s", "hip forward velocity"), ("vy", "m/s", "hip vertical velocity"),
+                    ("c_left", "m", "left foot position"), ("c_right", "m", "right foot position")]
+STIFFNESS_INTEGER_INPUTS = [
+    ("phase", "plant phase: 1 SS, 2 DS, 3 flight, 4 fallen, 5 stopped", 1),
+    ("stance_leg", "leg 1 of eqs. (17)-(19): 0 left, 1 right", 0),
+    ("leading_leg", "leading leg in DS, 0 left, 1 right, -1 in SS", 0)]
+STIFFNESS_REAL_OUTPUTS = [  # (output, ControlOutput field, unit, description)
+    ("u_left", "u_left", "N.m/rad", "stiffness input u of the left knee, eqs. (17)-(19)"),
+    ("u_right", "u_right", "N.m/rad", "stiffness input u of the right knee, eqs. (17)-(19)"),
+    ("zeta_cmd_left", "zeta_left", "N.m/rad", "commanded left knee stiffness zeta0 + u"),
+    ("zeta_cmd_right", "zeta_right", "N.m/rad", "commanded right knee stiffness zeta0 + u"),
+    ("alpha0_next", "alpha0_next", "rad", "angle of attack for the next touch-down"),
+    ("h1", "h1", "m", "height error y - y*, eq. (16)"),
+    ("h2", "h2", "m/s", "velocity error xdot - xdot*, eq. (16)"),
+    ("ev_eps", "ev_eps", "m", "event indicator |x - c1| - eps in SS (+1 in DS): the switch "
+                              "between (17) and (18)"),
+    ("blend_weight", "blend_weight", "1", "weight of the next gait in the blended reference"),
+]
+STIFFNESS_INTEGER_OUTPUTS = [
+    ("regime", "regime", "0 off, 1 height control (17), 2 velocity control (18), 3 DS (19)"),
+    ("segment", "segment", "index of the gait segment being walked (0 = first gait)"),
+]
+_STIFFNESS_REAL_NAMES = tuple(name for name, *_ in STIFFNESS_REAL_OUTPUTS)
+_STIFFNESS_REAL_FIELDS = tuple(field for _, field, *_ in STIFFNESS_REAL_OUTPUTS)
+_STIFFNESS_INTEGER_NAMES = tuple(name for name, *_ in STIFFNESS_INTEGER_OUTPUTS)
+_STIFFNESS_INTEGER_FIELDS = tuple(field for _, field, _ in STIFFNESS_INTEGER_OUTPUTS)
+_ALL_INPUTS = None   # outputs depend on every input
+
+
+def _gait_parameters(spec: GaitSpec, tag: str) -> tuple:
+    return (real(f"{tag}_alpha0", PARAMETER, "rad", f"{tag}: angle of attack, (0, pi/2)",
+                 spec.alpha0),
+            real(f"{tag}_zeta", PARAMETER, "1", f"{tag}: normalised knee stiffness, eq. (7)",
+                 spec.zeta_n),
+            real(f"{tag}_froude", PARAMETER, "1", f"{tag}: average Froude number", spec.froude),
+            real(f"{tag}_y0_guess", PARAMETER, "1",
+                 f"{tag}: normalised VLO height near which to find the gait", spec.y0_guess))
+
+
+class StiffnessControllerComponent(SampledController):
+    """Knee-stiffness controller of the S-SLIP with gait switching (Roozing & Carloni
+    Sec. III-IV) over :class:`controller.gait_controller.StiffnessController`. At
+    initialisation it finds the two natural gaits given by its parameters and fits their
+    Fourier references (so a user changes gaits through parameters); at every communication
+    point it computes u from the plant's outputs and holds it over the step."""
+
+    model_name = "StiffnessController"
+    description = ("S-SLIP knee-stiffness controller (Roozing & Carloni, Sec. III): height, "
+                   "velocity and double-support laws (17)-(19), Fourier references, gait "
+                   "switching by blended references")
+    default_stop_time = 12.0
+    variables = (
+        real("m", PARAMETER, "kg", "hip mass", PAPER_SSLIP.m),
+        real("lam1", PARAMETER, "m", "upper leg length", PAPER_SSLIP.lam1),
+        real("lam2", PARAMETER, "m", "lower leg length", PAPER_SSLIP.lam2),
+        real("beta0", PARAMETER, "rad", "knee rest angle", PAPER_SSLIP.beta0),
+        real("g", PARAMETER, "m/s2", "gravity", PAPER_SSLIP.g),
+        real("zeta0", PARAMETER, "N.m/rad", "nominal knee stiffness (zeta_i = zeta0 + u_i)", _Z),
+        real("eps", PARAMETER, "m", "half-width of the height-control zone around VLO, eq. (17)",
+             0.1),
+        real("kp", PARAMETER, "1/s2", "height gain kappa_p", 50.0),
+        real("kd", PARAMETER, "1/s", "height gain kappa_d", 25.0),
+        real("kv", PARAMETER, "1/s", "velocity gain kappa_v", 50.0),
+        real("zeta_min", PARAMETER, "N.m/rad", "lowest commanded stiffness", 0.01 * _Z),
+        real("zeta_max", PARAMETER, "N.m/rad", "highest commanded stiffness", _Z + 1000.0),
+        real("mu", PARAMETER, "rad/(kg.m)", "Tikhonov damping of the inverse of the L_g terms, "
+             ">= 0", 1e-3),
+        real("switch_x1", PARAMETER, "m", "position of the switch to gait 2", 1.0),
+        real("switch_x2", PARAMETER, "m", "position of the switch back to gait 1", 5.5),
+        *_gait_parameters(SLOW_GAIT, "gait1"),
+        *_gait_parameters(FAST_GAIT, "gait2"),
+        integer("n_switches", PARAMETER, "0: gait 1 only; 1: gait 1 -> 2; 2: gait 1 -> 2 -> 1", 2),
+        integer("blend_steps", PARAMETER, "footfalls over which references are blended, >= 1", 5),
+        integer("blend_curve", PARAMETER, "blend weights: 0 linear, 1 smoothstep 3t^2 - 2t^3", 1),
+        integer("switch_method", PARAMETER, "0 blend over blend_steps footfalls, 1 abrupt", 0),
+        boolean("enabled", PARAMETER, "false: u = 0 (errors still reported)", True),
+        *(real(name, INPUT, unit, text, 0.0) for name, unit, text in STIFFNESS_INPUTS),
+        *(integer(name, INPUT, text, start) for name, text, start in STIFFNESS_INTEGER_INPUTS),
+        *(real(name, OUTPUT, unit, text, depends_on=_ALL_INPUTS)
+          for name, _, unit, text in STIFFNESS_REAL_OUTPUTS),
+        *(integer(name, OUTPUT, text, depends_on=_ALL_INPUTS)
+          for name, _, text in STIFFNESS_INTEGER_OUTPUTS),
+    )
+
+    def validate(self):
+        for name, valid in (("n_switches", (0, 1, 2)), ("blend_curve", (0, 1)),
+                            ("switch_method", (0, 1))):
+            if self[name] not in valid:
+                raise ComponentError(f"parameter {name} must be one of {valid}, got {self[name]!r}")
+        self._law()
+
+    def build(self):
+        params = SslipParams.from_normalised(self["gait1_zeta"], self["beta0"], m=self["m"],
+                                             lam1=self["lam1"], lam2=self["lam2"], g=self["g"])
+        refs = [gait_reference(self._gait("gait1"), params),
+                gait_reference(self._gait("gait2"), params)]
+        order = [refs[0], refs[1], refs[0]][:self["n_switches"] + 1]
+        schedule = GaitSchedule(order, [self["switch_x1"], self["switch_x2"]][:self["n_switches"]],
+                                blend_steps=self["blend_steps"],
+                                method=("blend", "abrupt")[self["switch_method"]],
+                                curve=("linear", "smoothstep")[self["blend_curve"]])
+        self.controller = StiffnessController(self._law(), schedule, enabled=self["enabled"])
+
+    def compute_initial_outputs(self):
+        """The passive gait-1 commands."""
+        self["zeta_cmd_left"] = self["zeta_cmd_right"] = self["zeta0"]
+        self["alpha0_next"] = self["gait1_alpha0"]
+
+    def controller_inputs(self):
+        v = self.values
+        i = self.index
+        stance, phase = v[i["stance_leg"]], v[i["phase"]]
+        feet = [v[i["c_left"]] if stance == 0 else v[i["c_right"]]]
+        if phase == 2:
+            feet.append(v[i["c_left"]] if v[i["leading_leg"]] == 0 else v[i["c_right"]])
+        return v[i["x"]], v[i["y"]], v[i["vx"]], v[i["vy"]], phase, stance, feet
+
+    def compute(self, controller, inputs):
+        return controller.update(*inputs)
+
+    def publish_output(self, out):
+        self.publish(_STIFFNESS_REAL_NAMES, [float(getattr(out, f)) for f in _STIFFNESS_REAL_FIELDS])
+        self.publish(_STIFFNESS_INTEGER_NAMES,
+                     [int(getattr(out, f)) for f in _STIFFNESS_INTEGER_FIELDS])
+
+    def _law(self) -> LawParams:
+        return LawParams(self["m"], self["g"], self["lam1"], self["lam2"], self["beta0"],
+                         self["zeta0"], eps=self["eps"], kp=self["kp"], kd=self["kd"],
+                         kv=self["kv"], zeta_min=self["zeta_min"], zeta_max=self["zeta_max"],
+                         mu=self["mu"])
+
+    def _gait(self, tag) -> GaitSpec:
+        return GaitSpec(self[f"{tag}_alpha0"], self[f"{tag}_zeta"], self["beta0"],
+                        self[f"{tag}_froude"], self[f"{tag}_y0_guess"], tag)
+
+
+# --- biped controller (Sec. VI) -----------------------------------------------------------------
+_D = BipedControlParams()
+BIPED_PARAMETERS = [
+    ("kp_hip", "N.m/rad", _D.kp_hip, "hip PD stiffness"),
+    ("kd_hip", "N.m.s/rad", _D.kd_hip, "hip PD damping"),
+    ("mu", "rad/(kg.m)", _D.mu, "Tikhonov damping of the stiffness law's inverse"),
+    ("eps", "m", _D.eps, "half-width of the height-control zone around VLO, eq. (17)"),
+    ("zeta0", "N.m/rad", _D.zeta0, "nominal knee stiffness (Table I)"),
+    ("start_alpha_lo", "rad", math.radians(76.0),
+     "start mid-swing: stance angle of attack at the swing leg's lift-off"),
+    ("start_theta_lo", "rad", math.radians(-28.3),
+     "start mid-swing: swing-minus-stance hip angle at that lift-off"),
+    ("start_c_stance", "m", 0.0, "start: the stance foot position")]
+BIPED_COMMANDS = [  # (output, BipedControlOutput field, unit, description)
+    ("zeta_cmd_left", "zeta_left", "N.m/rad", "commanded left knee stiffness"),
+    ("zeta_cmd_right", "zeta_right", "N.m/rad", "commanded right knee stiffness"),
+    ("beta_eq_cmd_left", "beta_eq_left", "rad", "commanded left knee equilibrium"),
+    ("beta_eq_cmd_right", "beta_eq_right", "rad", "commanded right knee equilibrium"),
+    ("hip_torque_cmd", "hip_torque", "N.m", "hip torque command"),
+    ("u_left", "u_left", "N.m/rad", "stiffness input of the left knee"),
+    ("u_right", "u_right", "N.m/rad", "stiffness input of the right knee"),
+    ("rho", "rho", "1", "step parameter rho, eq. (21)"),
+    ("theta_ref", "theta_ref", "rad", "hip angle reference, eq. (22)"),
+    ("beta_ref", "beta_ref", "rad", "swing knee reference, eq. (23)"),
+    ("h1", "h1", "m", "height error, eq. (16)"), ("h2", "h2", "m/s", "speed error")]
+BIPED_INTEGERS = [
+    ("ctrl_phase", "phase", "phase seen by the controller: 1 SS, 2 DS, 3 flight"),
+    ("ctrl_stance", "stance_leg", "stance (SS) / trailing (DS) leg, 0 left 1 right"),
+    ("regime", "regime", "stiffness-law regime: 0 off, 1 height, 2 velocity, 3 DS"),
+    ("steps", "steps", "touch-downs counted")]
+HIP_DS_CODES = ("free", "hold")
+
+
+def biped_published_outputs(out) -> dict:
+    """The BipedController's outputs for a ``BipedControlOutput``: undefined values (NaN: no
+    reference, no hip reference in DS) are published as 0."""
+    values = {}
+    for name, field, _, _ in BIPED_COMMANDS:
+        value = float(getattr(out, field))
+        values[name] = value if math.isfinite(value) else 0.0
+    for name, field, _ in BIPED_INTEGERS:
+        values[name] = int(getattr(out, field))
+    return values
+
+
+def _biped_input_unit(name: str) -> str:
+    if name in ("vx", "vy"):
+        return "m/s"
+    if name.startswith("dhip"):
+        return "rad/s"
+    if name.startswith(("hip", "alpha")):
+        return "rad"
+    return "m"
+
+
+def _biped_initial_command(name: str) -> float:
+    return _D.zeta0 if "zeta" in name else (_D.beta0 if "beta" in name else 0.0)
+
+
+class BipedControllerComponent(SampledController):
+    """Controller of the 4-link biped (Roozing & Carloni Sec. VI, Fig. 9) over
+    :class:`controller.biped_controller.BipedController`: phase from the contact sensors,
+    ρ (21), min-jerk hip swing (22) and retraction (23), and the S-SLIP stiffness law on the
+    stance knee(s). The gait reference is a parameter: the JSON of a fitted FourierReference
+    (``vskwalk biped-passive`` writes one)."""
+
+    model_name = "BipedController"
+    description = ("Biped controller (Roozing & Carloni Sec. VI): contact-sensor phase logic, "
+                   "min-jerk hip swing and leg retraction, S-SLIP knee-stiffness law")
+    default_stop_time = 16.0
+    variables = (
+        *(real(name, PARAMETER, unit, text, value) for name, unit, value, text in BIPED_PARAMETERS),
+        boolean("stiffness_control", PARAMETER,
+                "false: constant knee stiffness zeta0 (biped-passive)", True),
+        integer("hip_in_ds", PARAMETER, "hip in double support: 0 free (no torque), 1 hold", 1),
+        string("reference", PARAMETER, "gait reference: JSON of a FourierReference; empty: none "
+               "(needs stiffness_control false)", ""),
+        *(boolean(name, INPUT, f"foot sensor {name}", name == "contact_left")
+          if name.startswith("contact_") else
+          real(name, INPUT, _biped_input_unit(name), f"plant output {name}", 0.0)
+          for name in INPUT_NAMES),
+        *(real(name, OUTPUT, unit, text, depends_on=_ALL_INPUTS)
+          for name, _, unit, text in BIPED_COMMANDS),
+        *(integer(name, OUTPUT, text, depends_on=_ALL_INPUTS) for name, _, text in BIPED_INTEGERS),
+    )
+
+    def validate(self):
+        if self["hip_in_ds"] not in (0, 1):
+            raise ComponentError(f"parameter hip_in_ds must be 0 (free) or 1 (hold), "
+                                 f"got {self['hip_in_ds']!r}")
+        self._params()
+        self._reference()
+
+    def build(self):
+        self.controller = BipedController(self._params(), self._reference())
+        self.controller.start_single_support(0, self["start_alpha_lo"], self["start_theta_lo"],
+                                             self["start_c_stance"])
+
+    def compute_initial_outputs(self):
+        for name, *_ in BIPED_COMMANDS:
+            self[name] = _biped_initial_command(name)
+
+    def controller_inputs(self) -> dict:
+        v, i = self.values, self.index
+        return {name: v[i[name]] for name in INPUT_NAMES}
+
+    def compute(self, controller, inputs):
+        return controller.update(inputs)
+
+    def publish_output(self, out):
+        for name, value in biped_published_outputs(out).items():
+            self[name] = value
+
+    def _params(self) -> BipedControlParams:
+        return BipedControlParams(kp_hip=self["kp_hip"], kd_hip=self["kd_hip"], mu=self["mu"],
+                                  eps=self["eps"], zeta0=self["zeta0"],
+                                  stiffness_control=self["stiffness_control"],
+                                  hip_in_ds=HIP_DS_CODES[self["hip_in_ds"]])
+
+    def _reference(self):
+        if not self["reference"]:
+            if self["stiffness_control"]:
+                raise ComponentError("parameter reference is empty: the stiffness law needs a "
+                                     "gait reference (JSON of a FourierReference)")
+            return None
+        return reference_from_record(json.loads(self["reference"]))

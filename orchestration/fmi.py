@@ -1,0 +1,303 @@
+"""The master's FMI back end: each instance an FMU loaded with fmpy's ``FMU2Slave``.
+
+Values travel through preallocated ctypes buffers and the FMU library's functions are
+called directly (fmpy's wrappers add a Python frame and a logging check to every call);
+every status is checked here. FMU files are extracted once into a folder named by their
+content hash, so compiled kernels cached inside an FMU's folder survive from one process
+to the next.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import os
+import shutil
+import tempfile
+from ctypes import byref, c_void_p
+from pathlib import Path
+
+from fmpy import calloc, extract, free
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                       fmi2CallbackLoggerTYPE, fmi2Discard, fmi2Error, fmi2False, fmi2Fatal,
+                       fmi2FMUstate, fmi2Integer, fmi2Real, fmi2Terminated, fmi2True,
+                       fmi2ValueReference)
+from fmpy.logging import addLoggerProxy
+
+from .protocol import InstanceError, Terminated
+
+STATUS_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+# FMI type -> (ctypes element, getter, setter)
+CTYPES = {
+    "Real": (fmi2Real, "fmi2GetReal", "fmi2SetReal"),
+    "Integer": (fmi2Integer, "fmi2GetInteger", "fmi2SetInteger"),
+    "Enumeration": (fmi2Integer, "fmi2GetInteger", "fmi2SetInteger"),
+    "Boolean": (fmi2Boolean, "fmi2GetBoolean", "fmi2SetBoolean"),
+}
+_OK_STATUSES = (0, 1)  # fmi2OK, fmi2Warning
+
+
+class FmiBackend:
+    """Creates :class:`FmiInstance` objects for a system's components from FMU files."""
+
+    def __init__(self, fmu_dir=None):
+        self.fmu_dir = fmu_dir
+
+    def descriptions(self, system) -> dict:
+        """``{instance: fmpy ModelDescription}`` after checking the system against them."""
+        return system.check_fmus(self.fmu_dir)
+
+    @staticmethod
+    def variables(description) -> dict:
+        return {v.name: v for v in description.modelVariables}
+
+    def instance(self, system, component, description, rollback: bool) -> "FmiInstance":
+        path = str(system.fmu_path(component, self.fmu_dir))
+        return FmiInstance(component.name, description, unzipped(path), rollback)
+
+
+# --- FMU files ---------------------------------------------------------------------
+_UNZIPPED: dict[tuple, str] = {}  # (path, mtime, size) -> folder, for the whole process
+
+
+def extraction_root() -> Path:
+    """Where FMUs are extracted: $VSKWALK_CACHE, else ~/.cache/vskwalk, then fmus/."""
+    root = os.environ.get("VSKWALK_CACHE") or os.path.join(os.path.expanduser("~"), ".cache",
+                                                            "vskwalk")
+    return Path(root) / "fmus"
+
+
+def unzipped(path: str) -> str:
+    """Extract each FMU once into a folder named by its content hash, and reuse it.
+
+    A stable folder keeps the files' paths and times, so numba's on-disk cache of an FMU's
+    compiled kernels (VSKWALK_FMU_NUMBA=1) survives from one process to the next.
+    Libraries are never unloaded (see FmiInstance.close).
+    """
+    stat = os.stat(path)
+    key = (os.path.realpath(path), stat.st_mtime_ns, stat.st_size)
+    if key not in _UNZIPPED:
+        with open(path, "rb") as fh:
+            digest = hashlib.sha256(fh.read()).hexdigest()[:24]
+        folder = extraction_root() / f"{Path(path).stem}-{digest}"
+        if not (folder / ".complete").exists():
+            shutil.rmtree(folder, ignore_errors=True)   # an extraction that did not finish
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            staging = tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent)
+            extract(path, unzipdir=staging)
+            Path(staging, ".complete").touch()
+            try:
+                os.rename(staging, folder)
+            except OSError:       # another process got there first: use its folder
+                shutil.rmtree(staging, ignore_errors=True)
+        _UNZIPPED[key] = str(folder)
+    return _UNZIPPED[key]
+
+
+# --- logging ------------------------------------------------------------------
+_LOG_SINKS: dict[int, list] = {}  # componentEnvironment id -> that instance's log lines
+_ENVIRONMENT_IDS = itertools.count(1)
+
+
+def _dispatch_log(environment, instance_name, status, category, message):
+    sink = _LOG_SINKS.get(environment or 0)
+    if sink is not None:
+        sink.append(_format_log_line(status, category, message))
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+
+def _format_log_line(status, category, message) -> str:
+    label = STATUS_LABELS[status] if 0 <= status < len(STATUS_LABELS) else str(status)
+    text = message.decode("utf-8", "replace") if message else ""
+    return f"[{label}] {category.decode('utf-8', 'replace') if category else '-'}: {text}"
+
+
+def _callbacks_for(lines: list, environment: int):
+    """fmi2CallbackFunctions whose logger appends to ``lines``."""
+    _LOG_SINKS[environment] = lines
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _LOGGER
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    callbacks.componentEnvironment = c_void_p(environment)
+    addLoggerProxy(byref(callbacks))
+    return callbacks
+
+
+# --- one FMU instance -----------------------------------------------------------
+class FmiInstance:
+    """One FMU instance behind the master's instance protocol (``orchestration.protocol``)."""
+
+    def __init__(self, name: str, description, unzip_dir: str, rollback: bool):
+        self.name = name
+        self.log: list[str] = []
+        self.description = description
+        self.variables = {v.name: v for v in description.modelVariables}
+        self.initialized = False
+        self.failed_status = None  # fmi2Error or fmi2Fatal once a call has failed
+        self.values: list = []
+        self._readers: list = []
+        self._input_groups: list = []
+        self._environment = next(_ENVIRONMENT_IDS)
+        self._no_set_prior = fmi2False if rollback else fmi2True
+        try:
+            self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
+                                 modelIdentifier=description.coSimulation.modelIdentifier,
+                                 instanceName=name)
+            self.fmu.instantiate(callbacks=_callbacks_for(self.log, self._environment),
+                                 loggingOn=True)
+        except Exception as error:
+            self.fmu = None
+            raise InstanceError(f"instantiating {name} failed: {error}") from error
+        self.instantiated = True
+        self.handle = self.fmu.component
+        functions = self.fmu._functions   # the library's functions, argtypes set by fmpy
+        self._raw = {name: functions[name] for name in (
+            "fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
+            *(f for _, g, s in CTYPES.values() for f in (g, s)))}
+
+    # .. set-up ..
+    def output_table(self) -> list[tuple[str, str]]:
+        """(name, FMI type) of every output that can be exchanged or recorded."""
+        return [(v.name, v.type) for v in self.description.modelVariables
+                if v.causality == "output" and v.type in CTYPES]
+
+    def select_outputs(self, names: list[str]) -> None:
+        """Read these outputs at every :meth:`read_outputs`, into ``values`` in this order."""
+        self._readers = []
+        order = []
+        for fmi_type in CTYPES:
+            group = [n for n in names if self.variables[n].type == fmi_type]
+            if group:
+                element, getter, _ = CTYPES[fmi_type]
+                vrs = (fmi2ValueReference * len(group))(
+                    *[self.variables[n].valueReference for n in group])
+                self._readers.append((self._raw[getter], getter, vrs, len(group),
+                                      (element * len(group))()))
+                order += group
+        position = {n: i for i, n in enumerate(order)}
+        self._permutation = [position[n] for n in names]
+        self._identity = self._permutation == list(range(len(names)))
+        self.values = [0] * len(names)
+
+    def connect_inputs(self, links: list) -> None:
+        """Wire inputs: ``links`` are (input variable, source instance, source index)."""
+        self._input_groups = []
+        for fmi_type in CTYPES:
+            group = [link for link in links if self.variables[link[0]].type == fmi_type]
+            if group:
+                element, _, setter = CTYPES[fmi_type]
+                vrs = (fmi2ValueReference * len(group))(
+                    *[self.variables[name].valueReference for name, _, _ in group])
+                sources = [(source, index) for _, source, index in group]
+                self._input_groups.append((self._raw[setter], setter, vrs, len(group),
+                                           (element * len(group))(), sources))
+
+    @property
+    def has_inputs(self) -> bool:
+        return bool(self._input_groups)
+
+    def setup(self, start_time: float, stop_time: float) -> None:
+        self._checked(self.fmu.setupExperiment, startTime=start_time, stopTime=stop_time)
+
+    def set_value(self, name: str, value) -> None:
+        """Set one variable by its modelDescription type (parameters, overrides)."""
+        fmi_type = self.variables[name].type
+        vr = [self.variables[name].valueReference]
+        if fmi_type == "Real":
+            self._checked(self.fmu.setReal, vr, [float(value)])
+        elif fmi_type in ("Integer", "Enumeration"):
+            self._checked(self.fmu.setInteger, vr, [int(value)])
+        elif fmi_type == "Boolean":
+            self._checked(self.fmu.setBoolean, vr, [bool(value)])
+        else:
+            self._checked(self.fmu.setString, vr, [str(value)])
+
+    def enter_initialization(self) -> None:
+        self._checked(self.fmu.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
+        self._checked(self.fmu.exitInitializationMode)
+        self.initialized = True
+
+    # .. stepping ..
+    def read_outputs(self) -> None:
+        values = []
+        for function, name, vrs, count, buffer in self._readers:
+            self._status(name, function(self.handle, vrs, count, buffer))
+            values += buffer[:]
+        self.values = values if self._identity else [values[i] for i in self._permutation]
+
+    def pull_inputs(self) -> None:
+        """Set every connected input from its source's last read outputs."""
+        for function, name, vrs, count, buffer, sources in self._input_groups:
+            buffer[:] = [source.values[index] for source, index in sources]
+            self._status(name, function(self.handle, vrs, count, buffer))
+
+    def step(self, time: float, step_size: float) -> None:
+        """fmi2DoStep; fmi2Discard with Terminated becomes :class:`Terminated`."""
+        status = self._raw["fmi2DoStep"](self.handle, time, step_size, self._no_set_prior)
+        if status == fmi2Discard and self._terminated():
+            raise Terminated(f"{self.name} terminated the simulation")
+        self._status("fmi2DoStep", status)
+
+    def _terminated(self) -> bool:
+        try:
+            return self.fmu.getBooleanStatus(fmi2Terminated)
+        except FMICallException:
+            return False
+
+    # .. FMU states ..
+    def get_state(self):
+        state = fmi2FMUstate()
+        self._status("fmi2GetFMUstate", self._raw["fmi2GetFMUstate"](self.handle, byref(state)))
+        return state, self.values
+
+    def set_state(self, snapshot) -> None:
+        state, self.values = snapshot
+        self._status("fmi2SetFMUstate", self._raw["fmi2SetFMUstate"](self.handle, state))
+
+    def free_state(self, snapshot) -> None:
+        if self.failed_status != fmi2Fatal:
+            self._raw["fmi2FreeFMUstate"](self.handle, byref(snapshot[0]))
+
+    # .. statuses ..
+    def _status(self, function: str, status: int) -> None:
+        if status not in _OK_STATUSES:
+            self.failed_status = max(status, fmi2Error)
+            raise InstanceError(f"{self.name}: {function} failed with status "
+                                f"{STATUS_LABELS[status] if 0 <= status < 6 else status}",
+                                self.failed_status == fmi2Fatal)
+
+    def _checked(self, call, *args, **kwargs):
+        try:
+            return call(*args, **kwargs)
+        except FMICallException as error:
+            self.failed_status = max(error.status, fmi2Error)
+            raise InstanceError(f"{self.name}: {error}",
+                                self.failed_status == fmi2Fatal) from None
+
+    def close(self) -> None:
+        """Terminate and free the instance as far as FMI allows; never raises.
+
+        After fmi2Error only fmi2FreeInstance is called, after fmi2Fatal nothing
+        (freeing a pythonfmu instance after a Python exception corrupts the
+        interpreter). The shared library stays loaded: unloading it while
+        objects it created may still be alive is not safe.
+        """
+        if self.fmu is not None:
+            if self.initialized and self.failed_status is None:
+                _quietly(self.fmu.terminate)
+            if self.failed_status != fmi2Fatal:
+                _quietly(lambda: self.fmu.fmi2FreeInstance(self.handle))
+        _LOG_SINKS.pop(self._environment, None)
+
+
+def _quietly(action) -> None:
+    try:
+        action()
+    except Exception:  # best-effort cleanup must never raise
+        pass

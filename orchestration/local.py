@@ -1,0 +1,158 @@
+"""The master's in-process back end: each instance a component object in this process.
+
+The same components the FMUs run (``plant.components``, ``controller.components``), driven
+through the same instance protocol (``orchestration.protocol``) by the same master, with no
+FMI in between: a monolithic run. Comparing it with the FMI back end checks the FMI layer
+alone; the physics is checked against references that share no stepping code
+(``orchestration/compiled.py``, ``orchestration/continuous.py``, ``plant/sslip_ivp.py``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from controller.components import BipedControllerComponent, StiffnessControllerComponent
+from plant.component import OUTPUT, STRING, Component
+from plant.components import BipedPlantComponent, KneeActuatorComponent, SslipPlantComponent
+
+from .protocol import InstanceError, Terminated
+
+#: model name (= FMU file stem) -> component class
+COMPONENTS: dict[str, type[Component]] = {cls.model_name: cls for cls in (
+    SslipPlantComponent, KneeActuatorComponent, StiffnessControllerComponent,
+    BipedPlantComponent, BipedControllerComponent)}
+
+
+class LocalBackend:
+    """Creates :class:`LocalInstance` objects; a component's ``fmu`` file name picks its
+    class by model name (``SslipPlant.fmu`` -> ``SslipPlantComponent``). ``components``
+    adds or replaces classes."""
+
+    def __init__(self, components: dict[str, type[Component]] | None = None):
+        self.components = {**COMPONENTS, **(components or {})}
+
+    def descriptions(self, system) -> dict:
+        """``{instance: component class}`` after checking the system against them."""
+        classes = {}
+        for component in system.components:
+            model = Path(component.fmu).stem
+            if model not in self.components:
+                raise ValueError(f"instance {component.name!r}: no in-process component for "
+                                 f"{component.fmu!r} (known: {sorted(self.components)})")
+            classes[component.name] = self.components[model]
+        system.check_variables({name: self.variables(cls) for name, cls in classes.items()})
+        return classes
+
+    @staticmethod
+    def variables(component_class) -> dict:
+        return {v.name: v for v in component_class.variables}
+
+    def instance(self, system, component, description, rollback: bool) -> "LocalInstance":
+        return LocalInstance(component.name, description)
+
+
+class LocalInstance:
+    """One component object behind the master's instance protocol."""
+
+    def __init__(self, name: str, component_class: type[Component]):
+        self.name = name
+        self.log: list[str] = []
+        self.initialized = False
+        self.failed_status = None
+        self.values: list = []
+        self.component = self._call("instantiate", component_class)
+        self.component.set_logger(lambda message: self.log.append(f"[OK] log: {message}"))
+        self._variables = {v.name: (i, v) for i, v in enumerate(component_class.variables)}
+        self._readers: list = []
+        self._input_groups: list = []
+
+    def output_table(self) -> list[tuple[str, str]]:
+        return [(v.name, v.type) for v in self.component.variables
+                if v.causality == OUTPUT and v.type != STRING]
+
+    def select_outputs(self, names: list[str]) -> None:
+        self._readers, order = [], []
+        for fmi_type in {self._variables[n][1].type: None for n in names}:
+            group = [n for n in names if self._variables[n][1].type == fmi_type]
+            self._readers.append((tuple(self._variables[n][0] for n in group), fmi_type))
+            order += group
+        position = {n: i for i, n in enumerate(order)}
+        self._permutation = [position[n] for n in names]
+        self._identity = self._permutation == list(range(len(names)))
+        self.values = [0] * len(names)
+
+    def connect_inputs(self, links: list) -> None:
+        self._input_groups = []
+        for fmi_type in {self._variables[link[0]][1].type: None for link in links}:
+            group = [link for link in links if self._variables[link[0]][1].type == fmi_type]
+            self._input_groups.append((tuple(self._variables[n][0] for n, _, _ in group),
+                                       fmi_type, [(source, i) for _, source, i in group]))
+
+    @property
+    def has_inputs(self) -> bool:
+        return bool(self._input_groups)
+
+    def setup(self, start_time: float, stop_time: float) -> None:
+        self._call("setup", self.component.setup, start_time)
+
+    def set_value(self, name: str, value) -> None:
+        index, variable = self._variables[name]
+        self._call("set", self.component.set, (index,), (value,), variable.type)
+
+    def enter_initialization(self) -> None:
+        pass
+
+    def exit_initialization(self) -> None:
+        self._call("initialize", self.component.initialize)
+        self.initialized = True
+
+    def read_outputs(self) -> None:
+        get = self.component.get
+        try:
+            if len(self._readers) == 1:
+                values = get(*self._readers[0])
+            else:
+                values = []
+                for indices, fmi_type in self._readers:
+                    values += get(indices, fmi_type)
+        except Exception as error:
+            raise self._failure("get", error) from error
+        self.values = values if self._identity else [values[i] for i in self._permutation]
+
+    def pull_inputs(self) -> None:
+        set_values = self.component.set
+        try:
+            for indices, fmi_type, sources in self._input_groups:
+                set_values(indices, [source.values[i] for source, i in sources], fmi_type)
+        except Exception as error:
+            raise self._failure("set", error) from error
+
+    def step(self, time: float, step_size: float) -> None:
+        if not self._call("do_step", self.component.do_step, time, step_size):
+            message = self.component.stop_message or "the model stopped"
+            self.log.append(f"[WARNING] log: {message}")
+            raise Terminated(f"{self.name} terminated the simulation: {message}")
+
+    def get_state(self):
+        return self.component.get_state(), self.values
+
+    def set_state(self, snapshot) -> None:
+        state, self.values = snapshot
+        self._call("set_state", self.component.set_state, state)
+
+    def free_state(self, snapshot) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def _call(self, what: str, function, *args):
+        try:
+            return function(*args)
+        except Exception as error:
+            raise self._failure(what, error) from error
+
+    def _failure(self, what: str, error: Exception) -> InstanceError:
+        message = f"{what} failed: {type(error).__name__}: {error}"
+        self.log.append(f"[ERROR] log: {message}")
+        self.failed_status = 3
+        return InstanceError(f"{self.name}: {message}")

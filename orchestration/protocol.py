@@ -1,0 +1,33 @@
+"""The instance protocol between the master and its back ends.
+
+The master (``orchestration/master.py``) drives every instance of a system through the same
+small set of calls, whatever runs behind it: an FMU through fmpy (``orchestration/fmi.py``)
+or a component object in this process (``orchestration/local.py``)::
+
+    instance.output_table()             # [(name, FMI type)] of the outputs
+    instance.select_outputs(names)      # read these into instance.values, in this order
+    instance.connect_inputs(links)      # (input, source instance, index in source.values)
+    instance.setup(start, stop); instance.set_value(name, value)
+    instance.enter_initialization(); instance.exit_initialization()
+    instance.pull_inputs(); instance.step(t, h); instance.read_outputs()
+    snapshot = instance.get_state(); instance.set_state(snapshot); instance.free_state(snapshot)
+    instance.close()
+
+with the attributes ``name``, ``log`` (lines the instance logged), ``values`` (the outputs
+last read), ``has_inputs``, ``initialized`` and ``failed_status`` (None, or the FMI status
+of the call that failed). A call that fails raises :class:`InstanceError`; a step after
+which the instance wants to stop raises :class:`Terminated`.
+"""
+from __future__ import annotations
+
+
+class InstanceError(RuntimeError):
+    """A call on an instance failed; ``fatal`` if the instance is unusable afterwards."""
+
+    def __init__(self, message: str, fatal: bool = False):
+        super().__init__(message)
+        self.fatal = fatal
+
+
+class Terminated(Exception):
+    """An instance ended the simulation at the end of a step (FMI: Discard + Terminated)."""

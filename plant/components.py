@@ -1,0 +1,524 @@
+"""The plant-side components: S-SLIP plant, knee actuators, 4-link biped plant.
+
+Each is what one FMU runs (``fmus/``) and what a monolithic run executes in-process
+(``orchestration/local.py``): a variable table and the protocol of ``plant.component``,
+over the models of this package, which know nothing of either.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import fields
+
+import numpy as np
+
+from .biped import BipedSimulator, standing_state
+try:  # TEMP until plant.biped declares its output table
+    from .biped import OUTPUTS as _BIPED_OUTPUTS
+except ImportError:
+    _BIPED_OUTPUTS = tuple((n, 'real') for n in ['x', 'y', 'vx', 'vy', 'theta_left', 'theta_right', 'beta_left', 'beta_right', 'dtheta_left', 'dtheta_right', 'dbeta_left', 'dbeta_right', 'hip_angle', 'dhip_angle', 'alpha_left', 'alpha_right', 'L_left', 'L_right', 'c_left', 'c_right', 'foot_y_left', 'foot_y_right', 'contact_left', 'contact_right', 'Fn_left', 'Fn_right', 'Ft_left', 'Ft_right', 'stick_left', 'stick_right', 'phase', 'stance_leg', 'leading_leg', 'E_kin', 'E_grav', 'E_spring', 'E_contact', 'E_total', 'hip_torque', 'hip_power', 'hip_current', 'hip_voltage', 'hip_power_elec', 'knee_torque_left', 'knee_torque_right', 'zeta_left', 'zeta_right', 'beta_eq_left', 'beta_eq_right', 'hip_torque_cmd', 'ev_touchdown', 'ev_liftoff'])
+from .biped_model import BipedParams
+from .component import (INPUT, OUTPUT, PARAMETER, Component, ComponentError, boolean, integer,
+                        real, string)
+from .contact import ContactParams
+from .dc_motor import DcMotorParams
+from .ideal_actuator import LEGS, IdealActuatorParams, IdealKneeActuator, clipped_stiffness
+from .params import PAPER_SSLIP, SLOW_GAIT_START, SslipParams, check_alpha0, check_positive
+from .sslip import SslipSimulator
+from .sslip_kernel import OUTPUT_NAMES
+from .vsa import (E_EL1, E_EL2, E_PORT1, E_PORT2, PARAMETER_INFO, VsaKneeActuator, VsaParams,
+                  lever_stiffness, pivot_for_stiffness)
+
+EVENT_TIME_DESCRIPTION = ("time of the last event the plant located inside its latest step "
+                          "(a master may step straight to it); NaN if none")
+
+
+# --- S-SLIP plant (paper Sec. II) ------------------------------------------------------------
+_S = PAPER_SSLIP
+SSLIP_REAL_OUTPUTS = [
+    ("x", "m", "hip position, forward"), ("y", "m", "hip height"),
+    ("vx", "m/s", "hip forward velocity"), ("vy", "m/s", "hip vertical velocity"),
+    ("c_left", "m", "left foot position (last contact while in swing)"),
+    ("c_right", "m", "right foot position (last contact while in swing)"),
+    ("beta_left", "rad", "left knee angle, eq. (4); beta0 in swing"),
+    ("beta_right", "rad", "right knee angle, eq. (4); beta0 in swing"),
+    ("dbeta_left", "rad/s", "left knee angular rate; 0 in swing"),
+    ("dbeta_right", "rad/s", "right knee angular rate; 0 in swing"),
+    ("L_left", "m", "left virtual leg length, eq. (3); L0 in swing"),
+    ("L_right", "m", "right virtual leg length, eq. (3); L0 in swing"),
+    ("alpha0", "rad", "angle of attack latched for the next touch-down"),
+    ("y_td", "m", "touch-down height L0 sin(alpha0)"),
+    ("E_kin", "J", "kinetic energy"), ("E_grav", "J", "gravitational energy m g y"),
+    ("E_spring", "J", "knee spring energy sum 1/2 zeta_i (beta0 - beta_i)^2"),
+    ("E_total", "J", "total energy H = K + V (Sec. II-B)"),
+    ("ev_touchdown", "m", "event indicator y - y_td (watch falling)"),
+    ("ev_liftoff", "m", "event indicator trailing leg length - L0 (watch rising)"),
+    ("ev_vlo", "m", "event indicator x - c_stance (watch rising)"),
+]
+SSLIP_INTEGER_OUTPUTS = [
+    ("phase", "1 single support, 2 double support, 3 flight, 4 fallen, 5 stopped/backwards"),
+    ("stance_leg", "leg 1 of eqs. (17)-(19): stance (SS) or trailing (DS) leg, 0 left 1 right"),
+    ("leading_leg", "leading leg in double support, 0 left 1 right; -1 in single support"),
+    ("outcome", "failure that ended the motion: 0 none, 4 flight, 5 leading leg left the "
+                "ground, 6 fall, 7 backwards, 9 integrator step underflow"),
+    ("steps", "number of lift-offs since the start"),
+]
+SSLIP_STIFFNESS_DEPENDENT = ("E_spring", "E_total")
+_ZETA_INPUTS = ("zeta_left", "zeta_right")
+
+
+class SslipPlantComponent(Component):
+    """S-SLIP plant (Roozing & Carloni Sec. II) with integrator-located phase switching.
+
+    A thin adapter over :class:`plant.sslip.SslipSimulator`, which integrates its own hybrid
+    ODE with exact internal event location, so the trajectory does not depend on the
+    communication step. Inputs: actual knee stiffness per knee (ζ_i = ζ0 + u_i, Sec. III)
+    and the angle of attack for the next touch-down (latched at each lift-off).
+    """
+
+    model_name = "SslipPlant"
+    description = ("S-SLIP: hip point mass on two massless segmented legs with torsional "
+                   "knee springs (Roozing & Carloni, Sec. II)")
+    default_stop_time = 5.0
+    variables = (
+        real("m", PARAMETER, "kg", "hip mass, > 0", _S.m),
+        real("lam1", PARAMETER, "m", "upper leg segment length lambda1, > 0", _S.lam1),
+        real("lam2", PARAMETER, "m", "lower leg segment length lambda2, > 0", _S.lam2),
+        real("beta0", PARAMETER, "rad", "knee rest angle beta0 in (0, pi); sets L0 by eq. (1)",
+             _S.beta0),
+        real("g", PARAMETER, "m/s2", "gravitational acceleration, > 0", _S.g),
+        real("beta_fall", PARAMETER, "rad", "knee angle of a loaded leg counted as a fall",
+             _S.beta_fall),
+        real("x0", PARAMETER, "m", "initial hip position at VLO (stance foot under the hip)", 0.0),
+        real("y0", PARAMETER, "m", "initial hip height at VLO, in (0, L0]", SLOW_GAIT_START.y0),
+        real("vx0", PARAMETER, "m/s", "initial forward velocity at VLO", SLOW_GAIT_START.vx0),
+        real("vy0", PARAMETER, "m/s", "initial vertical velocity at VLO", SLOW_GAIT_START.vy0),
+        real("alpha0_init", PARAMETER, "rad",
+             "angle of attack of the first touch-down, (0, pi/2)", SLOW_GAIT_START.alpha0),
+        real("rtol", PARAMETER, "1", "relative tolerance of the internal DOP853 integrator, > 0",
+             1e-10),
+        real("atol", PARAMETER, "1", "absolute tolerance of the internal DOP853 integrator, > 0",
+             1e-12),
+        integer("stance_leg0", PARAMETER, "initial stance leg: 0 left, 1 right", 0),
+        *(real(f"zeta_{leg}", INPUT, "N.m/rad",
+               f"actual {leg} knee stiffness zeta0 + u, > 0 (Sec. III)", _S.zeta0)
+          for leg in LEGS),
+        real("alpha0_next", INPUT, "rad", "angle of attack for the next touch-down, latched at "
+             "each lift-off, (0, pi/2)", SLOW_GAIT_START.alpha0),
+        *(real(name, OUTPUT, unit, text,
+               depends_on=_ZETA_INPUTS if name in SSLIP_STIFFNESS_DEPENDENT else ())
+          for name, unit, text in SSLIP_REAL_OUTPUTS),
+        real("event_time", OUTPUT, "s", EVENT_TIME_DESCRIPTION),
+        *(integer(name, OUTPUT, text) for name, text in SSLIP_INTEGER_OUTPUTS),
+        *(boolean(f"contact_{leg}", OUTPUT, f"{leg} foot on the ground") for leg in LEGS),
+    )
+
+    def __init__(self):
+        super().__init__()
+        self.sim = None
+
+    def validate(self):
+        if self["stance_leg0"] not in (0, 1):
+            raise ComponentError(f"parameter stance_leg0 must be 0 (left) or 1 (right), "
+                                 f"got {self['stance_leg0']!r}")
+        check_alpha0(self["alpha0_init"])
+        check_positive("rtol", self["rtol"])
+        check_positive("atol", self["atol"])
+        self._params()
+
+    def build(self):
+        self.sim = SslipSimulator(self._params(), self["y0"], self["vx0"], self["vy0"],
+                                  self["alpha0_init"], x0=self["x0"], t0=self.time,
+                                  stance_leg=self["stance_leg0"],
+                                  zeta=(self["zeta_left"], self["zeta_right"]),
+                                  rtol=self["rtol"], atol=self["atol"])
+        self.sim.set_alpha0_next(self["alpha0_next"])
+        self["event_time"] = math.nan
+
+    def compute_outputs(self):
+        store, values = self.values, self.sim.output_array().tolist()
+        for i, j in _SSLIP_REAL_SLOTS:
+            store[i] = values[j]
+        for i, j in _SSLIP_INTEGER_SLOTS:
+            store[i] = int(values[j])
+        for i, j in _SSLIP_BOOLEAN_SLOTS:
+            store[i] = values[j] != 0.0
+
+    def compute_feedthrough(self):
+        zeta = (self["zeta_left"], self["zeta_right"])
+        if zeta != self.sim.knee_stiffness() and all(math.isfinite(z) and z > 0 for z in zeta):
+            self.sim.set_knee_stiffness(*zeta)
+            self.compute_outputs()
+
+    def advance(self, t, h):
+        sim = self.sim
+        if not sim.running:
+            self.stop_message = f"S-SLIP motion ended at t = {sim.t:.9f} s: {sim.outcome}"
+            return False
+        sim.set_knee_stiffness(self["zeta_left"], self["zeta_right"])
+        sim.set_alpha0_next(self["alpha0_next"])
+        events = sim.advance(t + h)
+        self["event_time"] = events[-1].time if events else math.nan
+        if not sim.running:
+            self.stop_message = f"S-SLIP motion ended at t = {sim.t:.9f} s: {sim.outcome}"
+            return False
+        return True
+
+    def model_state(self):
+        return self.sim.snapshot()
+
+    def restore_model_state(self, state):
+        self.sim.restore(state)
+
+    def _params(self) -> SslipParams:
+        return SslipParams(m=self["m"], lam1=self["lam1"], lam2=self["lam2"],
+                           beta0=self["beta0"], g=self["g"], zeta0=_S.zeta0,
+                           beta_fall=self["beta_fall"])
+
+
+def _slots(component, names) -> tuple:
+    """(variable index, index in the kernel's output array) of ``names``."""
+    return tuple((component.index[n], OUTPUT_NAMES.index(n)) for n in names)
+
+
+_SSLIP_REAL_SLOTS = _slots(SslipPlantComponent, [n for n, _, _ in SSLIP_REAL_OUTPUTS])
+_SSLIP_INTEGER_SLOTS = _slots(SslipPlantComponent, [n for n, _ in SSLIP_INTEGER_OUTPUTS])
+_SSLIP_BOOLEAN_SLOTS = _slots(SslipPlantComponent, [f"contact_{leg}" for leg in LEGS])
+
+
+# --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------
+MODE_IDEAL = 0
+MODE_VSAUT2 = 1  # the vsaUT-II model of Sec. V (plant/vsa.py)
+VSA_PREFIX = "vsa_"  # parameter vsa_<name> <-> VsaParams.<name>
+_I = IdealActuatorParams()
+_V = VsaParams()
+
+
+def _knee_variables(leg: str) -> tuple:
+    return (
+        real(f"zeta_cmd_{leg}", INPUT, "N.m/rad", f"commanded stiffness zeta0 + u of the {leg} "
+             "knee", _I.zeta0),
+        real(f"beta_eq_cmd_{leg}", INPUT, "rad",
+             f"commanded spring equilibrium angle of the {leg} knee", _S.beta0),
+        real(f"beta_{leg}", INPUT, "rad", f"knee angle of the {leg} leg, from the plant",
+             _S.beta0),
+        real(f"dbeta_{leg}", INPUT, "rad/s", f"knee angular rate of the {leg} leg, from the "
+             "plant", 0.0),
+    )
+
+
+def _knee_outputs(leg: str) -> tuple:
+    return (
+        real(f"zeta_{leg}", OUTPUT, "N.m/rad", f"actual stiffness of the {leg} knee spring",
+             depends_on=[f"zeta_cmd_{leg}"]),
+        real(f"beta_eq_{leg}", OUTPUT, "rad", f"actual equilibrium angle of the {leg} knee "
+             "spring", depends_on=[f"beta_eq_cmd_{leg}"]),
+        real(f"power_{leg}", OUTPUT, "W", f"mean power put into the {leg} knee spring by the "
+             "actuator over the last step", 0.0),
+        real(f"E_act_{leg}", OUTPUT, "J", f"energy put into the {leg} knee spring by the "
+             "actuator over the last step (impulse of a stiffness jump included)", 0.0),
+        real(f"power_stiffness_{leg}", OUTPUT, "W", f"mode 1: mean electrical power of the "
+             f"{leg} pivot (stiffness) motor over the last step, signed (negative = "
+             "regeneration); 0 in mode 0", 0.0),
+        real(f"power_equilibrium_{leg}", OUTPUT, "W", f"mode 1: mean electrical power of the "
+             f"{leg} equilibrium motor over the last step, signed (negative = regeneration); "
+             "0 in mode 0", 0.0),
+        real(f"pivot_{leg}", OUTPUT, "m", f"mode 1: pivot position p of the {leg} knee's lever "
+             "(distance from the output end; zeta = vsa_K0 ((vsa_lever_length - p)/p)^2); 0 in "
+             "mode 0"),
+    )
+
+
+class KneeActuatorComponent(Component):
+    """The knee actuators of both knees: ideal (``mode = 0``, Sec. III, commanded stiffness
+    clipped to [zeta_min, zeta_max], optional first-order lag ``tau``) or the vsaUT-II
+    lumped model (``mode = 1``, Sec. V, :mod:`plant.vsa`). It turns the commanded knee
+    stiffness ζ_cmd = ζ0 + u and equilibrium angle into the actual ones the plant's knee
+    springs use, and reports the power put into the springs; in mode 1 also the electrical
+    powers of the stiffness (pivot) and equilibrium motors and the pivot positions."""
+
+    model_name = "KneeActuator"
+    description = ("Knee actuators (Roozing & Carloni): mode 0 ideal (Sec. III, commanded "
+                   "stiffness clipped to [zeta_min, zeta_max], optional first-order lag "
+                   "tau); mode 1 vsaUT-II lumped model (Sec. V, pivot and equilibrium "
+                   "motors, parameters vsa_*)")
+    default_stop_time = 10.0
+    variables = (
+        real("zeta0", PARAMETER, "N.m/rad", "nominal knee stiffness zeta0 (zeta_i = zeta0 + u_i)",
+             _I.zeta0),
+        real("zeta_min", PARAMETER, "N.m/rad",
+             "lowest realisable stiffness, 0 <= zeta_min <= zeta_max", _I.zeta_min),
+        real("zeta_max", PARAMETER, "N.m/rad", "highest realisable stiffness, finite",
+             _I.zeta_max),
+        real("tau", PARAMETER, "s", "time constant of the first-order lag; 0 = ideal (direct "
+             "feedthrough)", _I.tau),
+        integer("mode", PARAMETER, "actuator model: 0 ideal (Sec. III); 1 vsaUT-II lumped model "
+                "(Sec. V; zeta0, zeta_min, zeta_max and tau unused, parameters vsa_* used)",
+                MODE_IDEAL),
+        *(real(VSA_PREFIX + f.name, PARAMETER, PARAMETER_INFO[f.name].unit,
+               f"mode 1 (vsaUT-II): {PARAMETER_INFO[f.name].description}", getattr(_V, f.name))
+          for f in fields(VsaParams)),
+        *(v for leg in LEGS for v in _knee_variables(leg)),
+        *(v for leg in LEGS for v in _knee_outputs(leg)),
+    )
+
+    def __init__(self):
+        super().__init__()
+        self.actuator = None
+
+    def validate(self):
+        if self["mode"] not in (MODE_IDEAL, MODE_VSAUT2):
+            raise ComponentError(f"parameter mode = {self['mode']!r} is outside its valid "
+                                 f"range {{{MODE_IDEAL} (ideal), {MODE_VSAUT2} (vsaUT-II)}}")
+        if self["mode"] == MODE_IDEAL:
+            self._params()
+        else:
+            self._vsa_params()
+
+    def build(self):
+        model = IdealKneeActuator if self["mode"] == MODE_IDEAL else VsaKneeActuator
+        params = self._params() if self["mode"] == MODE_IDEAL else self._vsa_params()
+        self.actuator = model(params, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"))
+
+    def compute_initial_outputs(self):
+        """The commands' steady state, if the parameters set so far are valid."""
+        try:
+            if self["mode"] == MODE_VSAUT2:
+                params = self._vsa_params()
+                pivot = pivot_for_stiffness(params, self._knees("zeta_cmd"))
+                self._publish("zeta", lever_stiffness(params, pivot))
+                self._publish("pivot", pivot)
+            else:
+                self._publish("zeta", clipped_stiffness(self._knees("zeta_cmd"),
+                                                        self["zeta_min"], self["zeta_max"]))
+                self._publish("pivot", (0.0, 0.0))
+        except ComponentError:
+            return
+        self._publish("beta_eq", self._knees("beta_eq_cmd"))
+
+    def compute_outputs(self):
+        if self["mode"] == MODE_VSAUT2:
+            self._publish("zeta", self.actuator.zeta)
+            self._publish("beta_eq", self.actuator.beta_eq)
+            self._publish("pivot", self.actuator.p)
+            return
+        zeta, beta_eq = self.actuator.outputs(self._knees("zeta_cmd"), self._knees("beta_eq_cmd"))
+        self._publish("zeta", zeta)
+        self._publish("beta_eq", beta_eq)
+        self._publish("pivot", (0.0, 0.0))
+
+    def advance(self, t, h):
+        self.actuator.step(h, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"),
+                           self._knees("beta"), self._knees("dbeta"))
+        if self["mode"] == MODE_IDEAL:
+            self._publish("power", self.actuator.power)
+            self._publish("E_act", self.actuator.energy)
+            return True
+        energies = self.actuator.step_energies
+        spring = energies[:, E_PORT1] + energies[:, E_PORT2]
+        self._publish("E_act", spring)
+        self._publish("power", spring / h)
+        self._publish("power_stiffness", energies[:, E_EL1] / h)
+        self._publish("power_equilibrium", energies[:, E_EL2] / h)
+        return True
+
+    def model_state(self):
+        return self.actuator.snapshot()
+
+    def restore_model_state(self, state):
+        self.actuator.restore(state)
+
+    def _params(self) -> IdealActuatorParams:
+        return IdealActuatorParams(zeta0=self["zeta0"], zeta_min=self["zeta_min"],
+                                   zeta_max=self["zeta_max"], tau=self["tau"])
+
+    def _vsa_params(self) -> VsaParams:
+        """The vsaUT-II parameters; a bad one raises naming its variable vsa_<name>."""
+        values = {f.name: self[VSA_PREFIX + f.name] for f in fields(VsaParams)}
+        try:
+            return VsaParams(**values)
+        except ComponentError as error:
+            raise ComponentError(re.sub(r"^parameter (\w+)", rf"parameter {VSA_PREFIX}\1",
+                                        str(error))) from None
+
+    def _knees(self, prefix: str) -> np.ndarray:
+        return np.array([self[f"{prefix}_{leg}"] for leg in LEGS], dtype=float)
+
+    def _publish(self, prefix: str, values) -> None:
+        for leg, value in zip(LEGS, values):
+            self[f"{prefix}_{leg}"] = float(value)
+
+
+# --- 4-link biped plant (Sec. V) ---------------------------------------------------------------
+_P, _C, _M = BipedParams(), ContactParams(), DcMotorParams()
+BIPED_PARAMETERS = [  # (name, unit, default, description, where)
+    ("m_upper_left", "kg", _P.m_upper_left, "left upper-leg body incl. its hip share (Table I)", "p"),
+    ("m_upper_right", "kg", _P.m_upper_right, "right upper-leg body incl. its hip share (Table I)", "p"),
+    ("m_lower", "kg", _P.m_lower, "each lower-leg body (Table I)", "p"),
+    ("lam1", "m", _P.lam1, "upper segment length (Table I)", "p"),
+    ("lam2", "m", _P.lam2, "lower segment length (Table I)", "p"),
+    ("g", "m/s2", _P.g, "gravitational acceleration", "p"),
+    ("upper_hip_fraction", "1", _P.upper_hip_fraction,
+     "share of the upper-leg mass lumped at the hip, [0, 1)", "p"),
+    ("zeta0", "N.m/rad", _P.zeta0, "nominal knee stiffness (Table I)", "p"),
+    ("beta0", "rad", _P.beta0, "knee rest angle (Table I)", "p"),
+    ("beta_min", "rad", _P.beta_min, "knee hard stop, flexed", "p"),
+    ("k_stop", "N.m/rad", _P.k_stop, "stiffness of the knee hard stops", "p"),
+    ("b_knee", "N.m.s/rad", _P.b_knee, "viscous knee friction", "p"),
+    ("b_hip", "N.m.s/rad", _P.b_hip, "viscous hip friction", "p"),
+    ("y_fall", "m", _P.y_fall, "hip height below which the robot has fallen", "p"),
+    ("contact_k", "1", _C.k, "Hunt-Crossley stiffness k (N/m^n)", "c"),
+    ("contact_n", "1", _C.n, "Hunt-Crossley exponent n", "c"),
+    ("contact_alpha", "s/m", _C.alpha, "Hunt-Crossley damping, lambda = 1.5 alpha k", "c"),
+    ("contact_mu", "1", _C.mu, "Coulomb friction coefficient", "c"),
+    ("gear_ratio", "1", _M.gear_ratio, "hip gearbox ratio", "m"),
+    ("tau_gear_max", "N.m", _M.tau_gear_max, "hip torque limit at the joint", "m"),
+    ("V_max", "V", _M.V_max, "hip motor supply voltage", "m"),
+    ("feet_apart", "m", 0.3, "initial standing stance width (right foot ahead)", "s"),
+    ("drop", "m", 0.0, "initial height above the standing pose", "s"),
+    ("rtol", "1", 1e-8, "relative tolerance of the internal integrator", "s"),
+    ("atol", "1", 1e-9, "absolute tolerance of the internal integrator", "s"),
+]
+# model parameters (not start/solver settings) -> (group, field of BipedParams / ContactParams /
+# DcMotorParams)
+BIPED_MODEL_PARAMETERS = {name: (where, name.removeprefix("contact_") if where == "c" else name)
+                          for name, _, _, _, where in BIPED_PARAMETERS if where in ("p", "c", "m")}
+BIPED_INPUTS = [("zeta_left", "N.m/rad", _P.zeta0, "actual left knee stiffness"),
+                ("zeta_right", "N.m/rad", _P.zeta0, "actual right knee stiffness"),
+                ("beta_eq_left", "rad", _P.beta0, "actual left knee spring equilibrium angle"),
+                ("beta_eq_right", "rad", _P.beta0, "actual right knee spring equilibrium angle"),
+                ("hip_torque_cmd", "N.m", 0.0, "hip torque command at the joint (right vs left "
+                 "leg)")]
+
+
+def biped_params_from(values) -> BipedParams:
+    """The model parameters the BipedPlant runs for parameter ``values`` (name -> value)."""
+    groups = {"p": {}, "c": {}, "m": {}}
+    for name, (where, key) in BIPED_MODEL_PARAMETERS.items():
+        groups[where][key] = values[name]
+    return BipedParams(**groups["p"], contact=ContactParams(**groups["c"]),
+                       motor=DcMotorParams(**groups["m"]))
+
+
+def biped_parameters_for(params: BipedParams) -> dict:
+    """BipedPlant parameter values (those differing from the defaults) that make it run
+    ``params``; ValueError if ``params`` differs in something the component does not expose."""
+    values = _biped_parameter_values(params)
+    if biped_params_from(values) != params:
+        raise ValueError("these BipedParams differ from the defaults in a field the BipedPlant "
+                         f"does not expose (its parameters: {sorted(BIPED_MODEL_PARAMETERS)})")
+    defaults = _biped_parameter_values(BipedParams())
+    return {name: float(v) for name, v in values.items() if v != defaults[name]}
+
+
+def _biped_parameter_values(params: BipedParams) -> dict:
+    groups = {"p": params, "c": params.contact, "m": params.motor}
+    return {name: getattr(groups[where], key)
+            for name, (where, key) in BIPED_MODEL_PARAMETERS.items()}
+
+
+BIPED_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "hip_angle": "rad",
+               "dhip_angle": "rad/s", "c_": "m", "foot_y_": "m", "L_": "m", "Fn_": "N",
+               "Ft_": "N", "E_": "J", "hip_torque": "N.m", "hip_power": "W",
+               "hip_current": "A", "hip_voltage": "V", "knee_torque_": "N.m",
+               "zeta_": "N.m/rad", "ev_": "m", "theta_": "rad", "beta": "rad",
+               "alpha_": "rad", "dtheta_": "rad/s", "dbeta_": "rad/s", "event_time": "s"}
+BIPED_INTEGER_OUTPUTS = {"phase": "1 single support, 2 double support, 3 flight, 4 fallen",
+                         "stance_leg": "stance leg (SS) / trailing leg (DS): 0 left, 1 right",
+                         "leading_leg": "leading leg in DS, -1 otherwise"}
+BIPED_BOOLEAN_OUTPUTS = ("contact_left", "contact_right", "stick_left", "stick_right")
+# outputs that follow the inputs within a step (the rest are functions of the state)
+BIPED_FEEDTHROUGH = ("E_spring", "E_total", "knee_torque_left", "knee_torque_right",
+                     "hip_torque", "hip_power", "hip_current", "hip_voltage", "hip_power_elec")
+
+
+def _biped_unit(name: str) -> str:
+    matches = [prefix for prefix in BIPED_UNITS if name.startswith(prefix)]
+    return BIPED_UNITS[max(matches, key=len)] if matches else "1"
+
+
+def _biped_outputs() -> tuple:
+    inputs = tuple(name for name, *_ in BIPED_INPUTS)
+    declared = []
+    for name, _ in _BIPED_OUTPUTS:
+        if name in inputs:
+            continue   # inputs echoed by the model
+        if name in BIPED_BOOLEAN_OUTPUTS:
+            declared.append(boolean(name, OUTPUT, name.replace("_", " ")))
+        elif name in BIPED_INTEGER_OUTPUTS:
+            declared.append(integer(name, OUTPUT, BIPED_INTEGER_OUTPUTS[name]))
+        else:
+            declared.append(real(name, OUTPUT, _biped_unit(name), name.replace("_", " ") +
+                                 " (docs/biped.md)",
+                                 depends_on=inputs if name in BIPED_FEEDTHROUGH else ()))
+    return tuple(declared)
+
+
+class BipedPlantComponent(Component):
+    """Planar 4-link biped (Roozing & Carloni Sec. V): mechanics, Hunt–Crossley feet with
+    stick-spring friction, knee springs with hard stops, hip DC motor + gearbox, over
+    :class:`plant.biped.BipedSimulator` (docs/biped.md). Inputs: each knee's actual
+    stiffness and equilibrium angle (from the knee actuator) and the hip torque command.
+    The plant integrates its own ODE, so its trajectory does not depend on the
+    communication step."""
+
+    model_name = "BipedPlant"
+    description = ("4-link planar biped (Roozing & Carloni Sec. V): Hunt-Crossley feet with "
+                   "stick-spring friction, knee springs from the VSAs, DC-motor hip drive")
+    default_stop_time = 2.0
+    variables = (
+        *(real(name, PARAMETER, unit, text, value)
+          for name, unit, value, text, _ in BIPED_PARAMETERS),
+        string("state0", PARAMETER, "initial state as a JSON list (q, dq, friction anchors; "
+               "docs/biped.md); empty: standing, feet_apart and drop", ""),
+        *(real(name, INPUT, unit, text, value) for name, unit, value, text in BIPED_INPUTS),
+        *_biped_outputs(),
+    )
+
+    def __init__(self):
+        super().__init__()
+        self.sim = None
+        self._output_names = tuple(v.name for v in self.variables if v.causality == OUTPUT)
+
+    def validate(self):
+        self._params()
+
+    def build(self):
+        params = self._params()
+        state = (np.array(json.loads(self["state0"]), dtype=float) if self["state0"] else
+                 standing_state(params, feet_apart=self["feet_apart"], drop=self["drop"]))
+        self.sim = BipedSimulator(params, state, t0=self.time, rtol=self["rtol"],
+                                  atol=self["atol"])
+        self._apply_inputs()
+
+    def compute_outputs(self):
+        outputs = self.sim.outputs()
+        for name in self._output_names:
+            self[name] = outputs[name]
+
+    def compute_feedthrough(self):
+        self._apply_inputs()
+        self.compute_outputs()
+
+    def advance(self, t, h):
+        self._apply_inputs()
+        self.sim.advance(t + h)
+        if self.sim.outputs()["phase"] == 4:
+            self.stop_message = f"biped fell at t = {t + h:.6f} s (hip below y_fall)"
+            return False
+        return True
+
+    def model_state(self):
+        return self.sim.snapshot()
+
+    def restore_model_state(self, state):
+        self.sim.restore(state)
+
+    def _apply_inputs(self):
+        self.sim.set_knee(self["zeta_left"], self["zeta_right"], self["beta_eq_left"],
+                          self["beta_eq_right"])
+        self.sim.set_hip_torque(self["hip_torque_cmd"])
+
+    def _params(self) -> BipedParams:
+        return biped_params_from({name: self[name] for name in BIPED_MODEL_PARAMETERS})
