@@ -5,7 +5,8 @@ S-SLIP knee-stiffness law (Sec. III) on the stance knee(s).
 Sampled data: :meth:`BipedController.update` is called once per communication point with
 the plant's outputs (names as in docs/biped.md, see ``INPUT_NAMES``) and returns the knee
 stiffness/equilibrium commands per physical knee and the hip-torque command, held until
-the next point. The controller's whole state is plain data (``copy.copy`` snapshots it).
+the next point. The controller's fields are immutable values (frozen parameters and reference,
+numbers), so ``copy.copy`` is a complete copy and ``snapshot``/``restore`` save its state.
 
 Conventions (plant: docs/biped.md):
 
@@ -28,7 +29,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from .min_jerk import min_jerk, min_jerk_piece
 from .references import FourierReference
@@ -120,9 +121,6 @@ class BipedControlOutput:
     steps: int                # touch-downs counted
 
 
-OUTPUT_NAMES = tuple(f.name for f in fields(BipedControlOutput))
-
-
 def rho_of_alpha(alpha: float, alpha_lo: float, alpha_td: float) -> float:
     """Eq. (21): 0 for α ≤ α_lo, linear, 1 for α ≥ α_td (1 if α_td ≤ α_lo)."""
     if alpha >= alpha_td:
@@ -157,7 +155,9 @@ def alpha_rate(x, y, vx, vy, c) -> float:
 @dataclass
 class BipedController:
     """Sec. VI controller; ``reference`` (FourierReference in s = x − c_last) is needed only
-    when ``params.stiffness_control`` is on."""
+    when ``params.stiffness_control`` is on. Every field is an immutable value, so
+    ``copy.copy`` (and ``copy.deepcopy``, the same) is complete and independent;
+    :meth:`snapshot` / :meth:`restore` save and restore the state."""
 
     params: BipedControlParams = BipedControlParams()
     reference: FourierReference | None = None
@@ -180,7 +180,16 @@ class BipedController:
         twin.__dict__.update(self.__dict__)
         return twin
 
-    __deepcopy__ = lambda self, memo: self.__copy__()
+    def __deepcopy__(self, memo):
+        return self.__copy__()
+
+    def snapshot(self) -> tuple:
+        """The whole state as an immutable, picklable tuple of (field, value) pairs;
+        :meth:`restore` returns to it any number of times."""
+        return tuple(self.__dict__.items())
+
+    def restore(self, snap: tuple) -> None:
+        self.__dict__.update(snap)
 
     # --- initialisation ---------------------------------------------------------------
     def start_single_support(self, stance: int, alpha_lo: float, theta_lo: float,

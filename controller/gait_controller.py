@@ -16,9 +16,9 @@ each step is tracked against one consistent blended reference.
 """
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
+from itertools import pairwise
 
 from .references import FourierReference, blend
 from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
@@ -27,32 +27,54 @@ SWITCH_METHODS = ("blend", "abrupt")
 BLEND_CURVES = ("linear", "smoothstep")
 
 
-@dataclass
+@dataclass(frozen=True)
 class GaitSchedule:
-    """References in the order walked and the positions where each next one is commanded."""
+    """References in the order walked and the positions where each next one is commanded.
 
-    references: list[FourierReference]
-    switch_x: list[float]
+    Immutable (the sequences are stored as tuples), so controller copies share it; the
+    blended references of every switch are computed here, once."""
+
+    references: tuple[FourierReference, ...]
+    switch_x: tuple[float, ...]
     blend_steps: int = 5
     method: str = "blend"
     curve: str = "smoothstep"
+    _blended: tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        object.__setattr__(self, "references", tuple(self.references))
+        object.__setattr__(self, "switch_x", tuple(self.switch_x))
         if len(self.switch_x) != len(self.references) - 1:
             raise ValueError(f"switch_x needs {len(self.references) - 1} positions for "
                              f"{len(self.references)} references, got {len(self.switch_x)}")
         if any(b <= a for a, b in zip(self.switch_x, self.switch_x[1:])):
-            raise ValueError(f"switch_x must increase, got {self.switch_x}")
+            raise ValueError(f"switch_x must increase, got {list(self.switch_x)}")
         if self.method not in SWITCH_METHODS:
             raise ValueError(f"switch method must be one of {SWITCH_METHODS}, got {self.method!r}")
         if self.blend_steps < 1:
             raise ValueError(f"blend_steps must be >= 1, got {self.blend_steps}")
         if self.curve not in BLEND_CURVES:
             raise ValueError(f"blend curve must be one of {BLEND_CURVES}, got {self.curve!r}")
+        refs = self.references
+        object.__setattr__(self, "_blended", tuple(
+            tuple(blend(a, b, self.weight(k)) for k in range(1, self.steps_to_blend))
+            for a, b in pairwise(refs)))
 
     @property
     def steps_to_blend(self) -> int:
         return 1 if self.method == "abrupt" else self.blend_steps
+
+    def weight(self, blend_k: int) -> float:
+        """Weight of the next gait after k footfalls of the blend: τ = k/n, linear τ or
+        smoothstep 3τ² − 2τ³ (whose small last increment excites the new gait least)."""
+        tau = blend_k / self.steps_to_blend
+        return tau * tau * (3.0 - 2.0 * tau) if self.curve == "smoothstep" else tau
+
+    def reference(self, segment: int, blend_k: int) -> FourierReference:
+        """The reference of ``segment`` after ``blend_k`` footfalls of the blend to the next."""
+        if blend_k == 0 or segment + 1 >= len(self.references):
+            return self.references[segment]
+        return self._blended[segment][blend_k - 1]
 
 
 @dataclass
@@ -72,7 +94,10 @@ class ControlOutput:
 
 @dataclass
 class StiffnessController:
-    """Sampled-data controller; its whole state is plain data, so a deep copy snapshots it."""
+    """Sampled-data controller. Its fields are immutable values (the law and the schedule
+    are frozen, the rest numbers), so ``copy.copy`` is a complete, independent copy (also
+    what ``copy.deepcopy`` returns), and :meth:`snapshot` / :meth:`restore` save and
+    restore its state."""
 
     law: LawParams
     schedule: GaitSchedule
@@ -81,25 +106,30 @@ class StiffnessController:
     last_footfall: float = math.nan
     footfalls: int = 0
     enabled: bool = True
-    _cache: dict = field(default_factory=dict, repr=False)
+
+    def __copy__(self):
+        twin = StiffnessController.__new__(StiffnessController)
+        twin.__dict__.update(self.__dict__)
+        return twin
+
+    def __deepcopy__(self, memo):
+        return self.__copy__()
+
+    def snapshot(self) -> tuple:
+        """The whole state as an immutable, picklable tuple of (field, value) pairs;
+        :meth:`restore` returns to it any number of times."""
+        return tuple(self.__dict__.items())
+
+    def restore(self, snap: tuple) -> None:
+        self.__dict__.update(snap)
 
     def weight(self, blend_k=None) -> float:
-        """Weight of the next gait after k footfalls of the blend: τ = k/n, linear τ or
-        smoothstep 3τ² − 2τ³ (whose small last increment excites the new gait least)."""
-        k = self.blend_k if blend_k is None else blend_k
-        tau = k / self.schedule.steps_to_blend
-        return tau * tau * (3.0 - 2.0 * tau) if self.schedule.curve == "smoothstep" else tau
+        """Weight of the next gait after k footfalls of the blend (default: the current k)."""
+        return self.schedule.weight(self.blend_k if blend_k is None else blend_k)
 
     def reference(self, segment=None, blend_k=None) -> FourierReference:
-        seg = self.segment if segment is None else segment
-        k = self.blend_k if blend_k is None else blend_k
-        refs = self.schedule.references
-        if k == 0 or seg + 1 >= len(refs):
-            return refs[seg]
-        key = (seg, k)
-        if key not in self._cache:
-            self._cache[key] = blend(refs[seg], refs[seg + 1], self.weight(k))
-        return self._cache[key]
+        return self.schedule.reference(self.segment if segment is None else segment,
+                                       self.blend_k if blend_k is None else blend_k)
 
     def _after_footfall(self, c_new: float):
         """(segment, blend_k) once a footfall at c_new has been counted."""
@@ -123,32 +153,28 @@ class StiffnessController:
         return self.reference(seg, k).alpha0
 
     def update(self, x, y, vx, vy, phase, stance_leg, feet) -> ControlOutput:
-        """u at this communication point. ``feet`` = [c1] (SS) or [c1, c2] (DS), roles of
-        eqs. (17)–(19); ``stance_leg`` is the physical index of leg 1."""
+        """u at this communication point (eqs. 17–19 on the reference of eq. 11). ``feet`` =
+        [c1] (SS) or [c1, c2] (DS), roles of eqs. (17)–(19); ``stance_leg`` is the physical
+        index of leg 1."""
         if phase not in (1, 2):
-            return self._output((0.0, 0.0), stance_leg, REGIME_OFF, 0.0, 0.0, 1.0)
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, 0.0, 0.0, 1.0)
         c_last = feet[-1]
         if c_last != self.last_footfall:
             self.on_footfall(c_last)
         ref_values = self.reference().evaluate(x - c_last)
         ev_eps = eps_indicator(phase, x, feet[0], self.law.eps)
         if not self.enabled:
-            return self._output((0.0, 0.0), stance_leg, REGIME_OFF, y - ref_values[0],
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - ref_values[0],
                                 vx - ref_values[3], ev_eps)
         out = stiffness_control((x, y, vx, vy), feet, ref_values, self.law)
-        return self._output((out.u1, out.u2), stance_leg, out.regime, out.h1, out.h2, ev_eps)
+        return self._output(out.u1, out.u2, stance_leg, out.regime, out.h1, out.h2, ev_eps)
 
-    def _output(self, u_roles, stance_leg, regime, h1, h2, ev_eps) -> ControlOutput:
-        u = [0.0, 0.0]
-        u[stance_leg] = u_roles[0]
-        u[1 - stance_leg] = u_roles[1]
+    def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps) -> ControlOutput:
+        """Leg roles (1: stance/trailing, 2: leading) to physical knees."""
+        u_left, u_right = (u1, u2) if stance_leg == 0 else (u2, u1)
         z0 = self.law.zeta0
-        return ControlOutput(u[0], u[1], z0 + u[0], z0 + u[1], self.next_alpha0(), regime,
-                             h1, h2, ev_eps, self.segment, self.weight())
-
-    def __deepcopy__(self, memo):
-        twin = copy.copy(self)        # references and law are immutable; the cache is shared
-        return twin
+        return ControlOutput(u_left, u_right, z0 + u_left, z0 + u_right, self.next_alpha0(),
+                             regime, h1, h2, ev_eps, self.segment, self.weight())
 
 
 def eps_indicator(phase: int, x: float, c1: float, eps: float) -> float:

@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from plant.gaits import GaitSystem, find_gaits
 from plant.normalise import NaturalGait
@@ -52,7 +53,7 @@ FAST_GAIT = GaitSpec(math.radians(65), 0.224, math.radians(170), 0.457, 0.9178, 
 
 @dataclass(frozen=True)
 class FourierReference:
-    """y*(s) and ẋ*(s) as Fourier series in θ = (s − s_td)/L_g (SI units).
+    """y*(s) and ẋ*(s) as Fourier series in θ = (s − s_td)/L_g (SI units), eq. (11).
 
     ``y_coef``/``v_coef`` hold [a0, a1, b1, a2, b2, ...]; ``alpha0`` is the gait's angle of
     attack (also the touch-down command), s_td = −L0 cos α0.
@@ -65,6 +66,13 @@ class FourierReference:
     reference also sets ``clamp_phase``: θ is held in [0, 1] (the step's end values, zero
     slopes) so that a step longer or shorter than the reference's does not wrap the series
     across the impact before the footfall does.
+
+    Evaluation, once per sample: with ω = 2π/L_g and the angle 2πθ = ω (s − s_td),
+    y* = Re Σ_k c_k e^{ik·2πθ} with c_0 = a0, c_k = a_k − i b_k, and each x-derivative
+    multiplies c_k by ikω. The five values of :meth:`evaluate` are therefore the real part
+    of one product of a 5 × (K + 1) matrix, built once here, with the vector e^{ik·2πθ}.
+    A reference is immutable (its coefficient arrays are read-only copies), so controller
+    copies share it.
     """
 
     y_coef: np.ndarray
@@ -79,6 +87,31 @@ class FourierReference:
     v_jump_phase: float = 0.0
     v_jump_width: float = 0.0
     clamp_phase: bool = False
+    _omega: float = field(init=False, repr=False, compare=False)
+    _phase_origin: float = field(init=False, repr=False, compare=False)
+    _i_times_k: np.ndarray = field(init=False, repr=False, compare=False)
+    _series: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        y_coef, v_coef = _read_only(self.y_coef, float), _read_only(self.v_coef, float)
+        if len(y_coef) != len(v_coef) or len(y_coef) % 2 != 1:
+            raise ValueError(f"reference {self.name!r}: y_coef and v_coef must both hold "
+                             f"[a0, a1, b1, ...] (odd, equal lengths), got {len(y_coef)} "
+                             f"and {len(v_coef)}")
+        omega = 2.0 * math.pi / self.step_length
+        k = np.arange(len(y_coef) // 2 + 1, dtype=float)
+        i_k_omega = 1j * (k * omega)
+        cy, cv = _complex_coefficients(y_coef), _complex_coefficients(v_coef)
+        series = np.array([cy, i_k_omega * cy, -(k * omega) ** 2 * cy, cv, i_k_omega * cv])
+        for name, value in (("y_coef", y_coef), ("v_coef", v_coef), ("_omega", omega),
+                            ("_phase_origin", -self.L0 * math.cos(self.alpha0)),
+                            ("_i_times_k", _read_only(1j * k, complex)),
+                            ("_series", _read_only(series, complex))):
+            object.__setattr__(self, name, value)
+
+    def __reduce__(self):
+        """Pickled and deep-copied through the constructor: the copy is read-only too."""
+        return type(self), tuple(getattr(self, f.name) for f in fields(self) if f.init)
 
     @property
     def harmonics(self) -> int:
@@ -86,29 +119,17 @@ class FourierReference:
 
     @property
     def s_td(self) -> float:
-        return -self.L0 * math.cos(self.alpha0)
+        return self._phase_origin
 
     def evaluate(self, s: float, s_footfall: float = math.nan):
         """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) at phase s (ds/dx = 1), the last footfall at
-        phase ``s_footfall``."""
-        w = 2.0 * math.pi / self.step_length
-        x = s - self.s_td
-        held = self.clamp_phase and not 0.0 <= x <= self.step_length
+        phase ``s_footfall``; plain floats."""
+        distance = s - self._phase_origin        # from the touch-down phase: θ L_g
+        held = self.clamp_phase and not 0.0 <= distance <= self.step_length
         if held:
-            x = min(max(x, 0.0), self.step_length)
-        theta = w * x
-        y, dy, ddy = self.y_coef[0], 0.0, 0.0
-        v, dv = self.v_coef[0], 0.0
-        for k in range(1, self.harmonics + 1):
-            c, sn = math.cos(k * theta), math.sin(k * theta)
-            kw = k * w
-            ay, by = self.y_coef[2 * k - 1], self.y_coef[2 * k]
-            av, bv = self.v_coef[2 * k - 1], self.v_coef[2 * k]
-            y += ay * c + by * sn
-            dy += kw * (by * c - ay * sn)
-            ddy -= kw * kw * (ay * c + by * sn)
-            v += av * c + bv * sn
-            dv += kw * (bv * c - av * sn)
+            distance = min(max(distance, 0.0), self.step_length)
+        phasors = np.exp(self._i_times_k * (self._omega * distance))   # e^{ik·2πθ}
+        y, dy, ddy, v, dv = (self._series @ phasors).real.tolist()
         if held:
             dy = ddy = dv = 0.0
         if self.v_jump:
@@ -118,32 +139,50 @@ class FourierReference:
 
     def _jump(self, s: float, s_footfall: float) -> tuple[float, float]:
         """The impact term J·impact_saw(φ) and its slope d/dx."""
-        s_ff = s_footfall if math.isfinite(s_footfall) else self.s_td
+        s_ff = s_footfall if math.isfinite(s_footfall) else self._phase_origin
         phi = (s - s_ff) / self.step_length
         value, slope = impact_saw(phi, self.v_jump_phase, self.v_jump_width)
         return self.v_jump * value, self.v_jump * slope / self.step_length
 
 
+def _read_only(values, dtype) -> np.ndarray:
+    array = np.array(values, dtype)
+    array.setflags(write=False)
+    return array
+
+
+def _complex_coefficients(coef: np.ndarray) -> np.ndarray:
+    """[a0, a1, b1, ...] → [a0, a1 − i b1, a2 − i b2, ...]: Re Σ c_k e^{ikθ} = the series."""
+    out = np.empty(len(coef) // 2 + 1, complex)
+    out[0] = coef[0]
+    out[1:] = coef[1::2] - 1j * coef[2::2]
+    return out
+
+
 def impact_saw(phi: float, phi_j: float, width: float) -> tuple[float, float]:
     """(g, dg/dφ) of g(φ) = φ − ½ − ramp((φ − φ_j)/width + ½), ramp clipped to [0, 1], φ held
     in [0, 1]: slope 1 except a drop by 1 over [φ_j − width/2, φ_j + width/2] (a jump at φ_j
-    for width 0); g(0) = g(1) when the drop lies inside the step."""
-    if not 0.0 <= phi <= 1.0:
-        return impact_shape(min(max(phi, 0.0), 1.0), phi_j, width), 0.0
+    for width 0); g(0) = g(1) when the drop lies inside the step. Plain floats (per sample);
+    :func:`impact_shape` is the same g on arrays."""
+    held = min(max(phi, 0.0), 1.0)
+    if width > 0.0:
+        value = held - 0.5 - min(1.0, max(0.0, (held - phi_j) / width + 0.5))
+    else:
+        value = held - 0.5 - (1.0 if held >= phi_j else 0.0)
+    if held != phi:
+        return value, 0.0
     in_drop = width > 0.0 and abs(phi - phi_j) < 0.5 * width
-    return impact_shape(phi, phi_j, width), 1.0 - (1.0 / width if in_drop else 0.0)
+    return value, 1.0 - (1.0 / width if in_drop else 0.0)
 
 
-def impact_shape(phi, phi_j: float, width: float):
-    """g(φ) = φ − ½ − ramp((φ − φ_j)/width + ½) for φ in [0, 1] (scalar or array)."""
-    return phi - 0.5 - _impact_ramp(phi, phi_j, width)
-
-
-def _impact_ramp(phi, phi_j, width):
-    """0 before the drop, 1 after it, linear across its width (a step for width 0)."""
+def impact_shape(phi: np.ndarray, phi_j: float, width: float) -> np.ndarray:
+    """g(φ) = φ − ½ − ramp((φ − φ_j)/width + ½) for an array of φ in [0, 1] (a fit column):
+    the ramp is 0 before the drop, 1 after it, linear across its width (a step for width 0)."""
     if width <= 0.0:
-        return np.greater_equal(phi, phi_j) * 1.0
-    return np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0)
+        ramp = np.greater_equal(phi, phi_j) * 1.0
+    else:
+        ramp = np.clip((phi - phi_j) / width + 0.5, 0.0, 1.0)
+    return phi - 0.5 - ramp
 
 
 def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReference:
@@ -181,31 +220,80 @@ def sample_step(gait: NaturalGait, params: SslipParams, n: int = FIT_SAMPLES):
 
 def design_matrix(theta: np.ndarray, harmonics: int) -> np.ndarray:
     """Columns [1, cos 2πθ, sin 2πθ, ..., cos 2πKθ, sin 2πKθ] (θ in periods)."""
-    cols = [np.ones_like(theta)]
-    for k in range(1, harmonics + 1):
-        cols += [np.cos(2 * np.pi * k * theta), np.sin(2 * np.pi * k * theta)]
-    return np.column_stack(cols)
+    angles = np.multiply.outer(theta, 2 * np.pi * np.arange(1, harmonics + 1))
+    X = np.empty((len(theta), 2 * harmonics + 1))
+    X[:, 0] = 1.0
+    X[:, 1::2] = np.cos(angles)
+    X[:, 2::2] = np.sin(angles)
+    return X
+
+
+class NestedLeastSquares:
+    """Least squares on the leading columns X[:, :p] of one design matrix, for every p, from
+    one QR factorisation X = QR: X[:, :p] = Q[:, :p] R[:p, :p], so the fit on p columns is
+    Q[:, :p] (Qᵀf)[:p] and its coefficients are R[:p, :p]⁻¹ (Qᵀf)[:p]. (The phase samples of
+    a step are uniform in time, not in θ, so the Fourier columns are not orthogonal and the
+    coefficients do change with the column count.) X must have full column rank."""
+
+    def __init__(self, X: np.ndarray):
+        self.q, self.r = np.linalg.qr(X)
+
+    def max_errors(self, f: np.ndarray) -> np.ndarray:
+        """Entry p − 1: max |fit − f| over the samples of the fit on the first p columns."""
+        fitted = np.cumsum(self.q * (self.q.T @ f), axis=1)
+        return np.max(np.abs(fitted - f[:, None]), axis=0)
+
+    def coefficients(self, f: np.ndarray, columns: int) -> np.ndarray:
+        """The least-squares coefficients of f on the first ``columns`` columns."""
+        return solve_triangular(self.r[:columns, :columns], self.q[:, :columns].T @ f)
+
+    def residual(self, f: np.ndarray) -> np.ndarray:
+        """f minus its least-squares fit on all columns: f's part orthogonal to them (f a
+        vector or one vector per column)."""
+        return f - self.q @ (self.q.T @ f)
 
 
 def fit_reference(gait: NaturalGait, params: SslipParams, tol_y: float = 1e-6,
                   tol_v: float = 1e-4, max_harmonics: int = MAX_HARMONICS,
                   name: str = "") -> FourierReference:
     """The smallest least-squares series whose max fit errors over the sampled step are
-    below tol_y·L0 (height) and tol_v·√(gL0) (speed); the errors reached are recorded."""
+    below tol_y·L0 (height) and tol_v·√(gL0) (speed), up to ``max_harmonics`` (which is
+    kept if none is); the errors reached are recorded. One QR factorisation of the largest
+    design matrix gives the fits of every harmonic count (:class:`NestedLeastSquares`)."""
     check_positive("tol_y", tol_y)
     check_positive("tol_v", tol_v)
     (s, y, v), si = sample_step(gait, params)
     L0, Lg = params.L0, si["step_length"]
-    X = design_matrix((s + L0 * math.cos(gait.alpha0)) / Lg, max_harmonics)
-    v_scale = math.sqrt(params.g * L0)
-    for k in range(1, max_harmonics + 1):
-        Xk = X[:, :2 * k + 1]
-        cy, cv = (np.linalg.lstsq(Xk, f, rcond=None)[0] for f in (y, v))
-        ey = np.max(np.abs(Xk @ cy - y)) / L0
-        ev = np.max(np.abs(Xk @ cv - v)) / v_scale
-        if ey < tol_y and ev < tol_v:
-            break
-    return FourierReference(cy, cv, Lg, gait.alpha0, L0, float(ey), float(ev), name)
+    fits = NestedLeastSquares(design_matrix((s + L0 * math.cos(gait.alpha0)) / Lg,
+                                            max_harmonics))
+    # k = 1 ... max_harmonics harmonics: the fit on the first 2k + 1 columns
+    ey = fits.max_errors(y)[2::2] / L0
+    ev = fits.max_errors(v)[2::2] / math.sqrt(params.g * L0)
+    good = np.flatnonzero((ey < tol_y) & (ev < tol_v))
+    k = int(good[0]) + 1 if len(good) else max_harmonics
+    columns = 2 * k + 1
+    return FourierReference(fits.coefficients(y, columns), fits.coefficients(v, columns), Lg,
+                            gait.alpha0, L0, float(ey[k - 1]), float(ev[k - 1]), name)
+
+
+def fit_series_with_impact(X: np.ndarray, theta: np.ndarray, f: np.ndarray, phases,
+                           widths) -> tuple[np.ndarray, float, float, float]:
+    """Least squares f ≈ X c + J·impact_shape(θ; θ_j, w) for every pair (w, θ_j) of
+    ``widths`` × ``phases``, keeping the pair with the least residual (the first of equal
+    ones, widths outermost). Returns (c, J, θ_j, w). One QR factorisation of X serves every
+    pair: with f⊥ and g⊥ the parts of f and of the impact column g orthogonal to the
+    columns of X, J = g⊥·f⊥ / g⊥·g⊥, the residual is f⊥ − J g⊥ and c fits f − J g on X."""
+    fits = NestedLeastSquares(X)
+    pairs = [(width, phase) for width in widths for phase in phases]
+    impact = np.column_stack([impact_shape(theta, phase, width) for width, phase in pairs])
+    impact_perp = fits.residual(impact)
+    f_perp = fits.residual(f)
+    jumps = (impact_perp.T @ f_perp) / np.einsum("ij,ij->j", impact_perp, impact_perp)
+    rest = f_perp[:, None] - impact_perp * jumps
+    best = int(np.argmin(np.einsum("ij,ij->j", rest, rest)))
+    width, phase = pairs[best]
+    return (fits.coefficients(f - jumps[best] * impact[:, best], X.shape[1]),
+            float(jumps[best]), float(phase), width)
 
 
 def reference_for(spec: GaitSpec, params: SslipParams, **fit_options) -> FourierReference:

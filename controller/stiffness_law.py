@@ -20,19 +20,17 @@ L_g terms vanish and the exact inverse asks for unbounded u. The inverse is ther
 (Tikhonov): u = Aᵀ(AAᵀ + μ²I)⁻¹ r, and for a scalar u = L r/(L² + μ²). For |L| ≫ μ this is the
 paper's law; as L → 0 it tends to 0 instead of dividing by zero. Then u is clipped to the
 stiffness bounds [ζ_min − ζ0, ζ_max − ζ0].
+
+Cost: the law runs at every sample, on plain floats (the 2 × 2 inverse in closed form).
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from plant.params import check_finite, check_positive
 
 REGIME_OFF, REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE = 0, 1, 2, 3
-REGIME_NAMES = {REGIME_OFF: "off", REGIME_HEIGHT: "height (17)",
-                REGIME_VELOCITY: "velocity (18)", REGIME_DOUBLE: "double support (19)"}
 
 
 @dataclass(frozen=True)
@@ -103,25 +101,39 @@ class LawOutput:
 
 
 def lie_terms(state, feet, ref_values, p: LawParams):
-    """(h1, L_f h1, L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2]) for the loaded legs."""
+    """(h1, L_f h1, L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2]) for the loaded legs
+    (eqs. 16, 20; module doc)."""
     x, y, vx, vy = state
     ys, dys, ddys, vs, dvs = ref_values
-    w = [unit_force(x, y, c, p) for c in feet]
-    a0x = p.zeta0 * sum(wi[0] for wi in w) / p.m
-    a0y = p.zeta0 * sum(wi[1] for wi in w) / p.m - p.g
+    forces = [unit_force(x, y, c, p) for c in feet]
+    wx = [f[0] for f in forces]
+    wy = [f[1] for f in forces]
+    a0x = p.zeta0 * sum(wx) / p.m
+    a0y = p.zeta0 * sum(wy) / p.m - p.g
     h1 = y - ys
     lf_h1 = vy - dys * vx
     lf2_h1 = a0y - ddys * vx * vx - dys * a0x
-    lg_lf_h1 = [(wi[1] - dys * wi[0]) / p.m for wi in w]
+    lg_lf_h1 = [(wyi - dys * wxi) / p.m for wxi, wyi in zip(wx, wy)]
     h2 = vx - vs
     lf_h2 = a0x - dvs * vx
-    lg_h2 = [wi[0] / p.m for wi in w]
+    lg_h2 = [wxi / p.m for wxi in wx]
     return h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2
 
 
-def damped_solve(A: np.ndarray, r: np.ndarray, mu: float) -> np.ndarray:
-    """u = Aᵀ(AAᵀ + μ²I)⁻¹ r: the exact inverse where A is well conditioned, → 0 where not."""
-    return A.T @ np.linalg.solve(A @ A.T + mu * mu * np.eye(len(r)), r)
+def damped_solve_2x2(a11: float, a12: float, a21: float, a22: float, r1: float, r2: float,
+                     mu: float) -> tuple[float, float]:
+    """u = Aᵀ(AAᵀ + μ²I)⁻¹ r for A = [[a11, a12], [a21, a22]] (the DS law (19)–(20), damped):
+    the exact inverse where A is well conditioned, → 0 where not. Closed form, with
+    det(AAᵀ + μ²I) = det(A)² + μ²(‖A‖²_F + μ²) (Lagrange's identity: no cancellation when A
+    is near singular)."""
+    mu2 = mu * mu
+    n1, n2 = a11 * a11 + a12 * a12, a21 * a21 + a22 * a22      # |rows of A|²
+    m11, m22, m12 = n1 + mu2, n2 + mu2, a11 * a21 + a12 * a22   # AAᵀ + μ²I
+    det_a = a11 * a22 - a12 * a21
+    det = det_a * det_a + mu2 * (n1 + n2 + mu2)
+    z1 = (m22 * r1 - m12 * r2) / det
+    z2 = (m11 * r2 - m12 * r1) / det
+    return a11 * z1 + a21 * z2, a12 * z1 + a22 * z2
 
 
 def stiffness_control(state, feet, ref_values, p: LawParams) -> LawOutput:
@@ -130,8 +142,7 @@ def stiffness_control(state, feet, ref_values, p: LawParams) -> LawOutput:
     r1 = -lf2_h1 - p.kd * lf_h1 - p.kp * h1
     r2 = -lf_h2 - p.kv * h2
     if len(feet) == 2:
-        A = np.array([[lg_lf_h1[0], lg_lf_h1[1]], [lg_h2[0], lg_h2[1]]])
-        u1, u2 = damped_solve(A, np.array([r1, r2]), p.mu)
+        u1, u2 = damped_solve_2x2(lg_lf_h1[0], lg_lf_h1[1], lg_h2[0], lg_h2[1], r1, r2, p.mu)
         regime = REGIME_DOUBLE
     else:
         if abs(state[0] - feet[0]) <= p.eps:
@@ -139,5 +150,5 @@ def stiffness_control(state, feet, ref_values, p: LawParams) -> LawOutput:
         else:
             L, r, regime = lg_h2[0], r2, REGIME_VELOCITY
         u1, u2 = L * r / (L * L + p.mu * p.mu), 0.0
-    clip = lambda u: min(p.u_max, max(p.u_min, float(u)))  # noqa: E731
-    return LawOutput(clip(u1), clip(u2), regime, h1, h2)
+    lo, hi = p.u_min, p.u_max
+    return LawOutput(min(hi, max(lo, u1)), min(hi, max(lo, u2)), regime, h1, h2)

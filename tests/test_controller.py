@@ -1,13 +1,18 @@
 """The S-SLIP knee-stiffness controller (Sec. III): references, Lie derivatives, the law."""
+import copy
 import math
+import pickle
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from controller.gait_controller import GaitSchedule, StiffnessController
-from controller.references import FAST_GAIT, SLOW_GAIT, blend, reference_for, sample_step
+from controller.references import (FAST_GAIT, SLOW_GAIT, NestedLeastSquares, blend,
+                                   design_matrix, fit_series_with_impact, impact_saw,
+                                   impact_shape, reference_for, sample_step)
 from controller.stiffness_law import (REGIME_DOUBLE, REGIME_HEIGHT, REGIME_VELOCITY, LawParams,
-                                      lie_terms, stiffness_control)
+                                      damped_solve_2x2, lie_terms, stiffness_control)
 from plant import sslip_kernel as k
 
 
@@ -46,11 +51,33 @@ def test_reference_derivatives_are_analytic(refs):
     assert dv == pytest.approx((vp - vm) / (2 * d), rel=1e-6)
 
 
-def test_blend_is_linear_in_coefficients(refs):
-    mid = blend(refs["slow"], refs["fast"], 0.5)
-    assert mid.step_length == pytest.approx(0.5 * (refs["slow"].step_length + refs["fast"].step_length))
+def test_reference_is_its_fourier_series(refs):
+    """evaluate() is y* = a0 + Σ a_k cos 2πkθ + b_k sin 2πkθ (and ẋ* alike), θ = (s − s_td)/L_g,
+    also outside one step (unclamped: periodic); plain floats."""
+    ref = refs["slow"]
+    s = ref.s_td + ref.step_length * np.linspace(-0.3, 1.4, 41)
+    X = design_matrix((s - ref.s_td) / ref.step_length, ref.harmonics)
+    values = np.array([ref.evaluate(si) for si in s])
+    assert np.max(np.abs(values[:, 0] - X @ ref.y_coef)) < 1e-14
+    assert np.max(np.abs(values[:, 3] - X @ ref.v_coef)) < 1e-14
+    assert all(type(v) is float for v in ref.evaluate(0.1))
+
+
+def test_blend_is_linear_in_coefficients_with_its_endpoints(refs):
+    slow, fast = refs["slow"], refs["fast"]
+    mid = blend(slow, fast, 0.5)
+    assert mid.step_length == pytest.approx(0.5 * (slow.step_length + fast.step_length))
     assert mid.alpha0 == pytest.approx(math.radians(67.5))
-    assert blend(refs["slow"], refs["fast"], 0.0) is refs["slow"]
+    assert blend(slow, fast, 0.0) is slow and blend(slow, fast, 1.0) is fast
+    # on a common step (same L_g, α0) the blend of the series is the blend of the values,
+    # across different harmonic counts (31 and 25: the shorter one padded)
+    assert slow.harmonics != fast.harmonics
+    same_step = replace(fast, step_length=slow.step_length, alpha0=slow.alpha0)
+    for w in (1e-9, 0.3, 1 - 1e-9):
+        b = blend(slow, same_step, w)
+        for s in (-0.2, 0.0, 0.17):
+            expect = (1 - w) * np.array(slow.evaluate(s)) + w * np.array(same_step.evaluate(s))
+            assert np.allclose(b.evaluate(s), expect, rtol=1e-12, atol=1e-12)
 
 
 def field(state, feet, zetas, p):
@@ -117,6 +144,49 @@ def test_height_law_places_the_closed_loop_poles(refs, law, paper_params):
     assert abs(ddh1 + law.kd * lf_h1 + law.kp * h1) < 1e-3 * abs(r)
 
 
+def test_velocity_and_double_support_laws_zero_the_error_dynamics(refs, law):
+    """(18): ḣ2 + κv h2 = 0 and (19): ḧ1 + κd ḣ1 + κp h1 = 0 = ḣ2 + κv h2 with u from the law,
+    but for the Tikhonov damping, which leaves exactly −μ² r/(L² + μ²), resp.
+    A u − r = −μ² (AAᵀ + μ²I)⁻¹ r (A, r of eq. 20)."""
+    ref = refs["fast"]
+    state = (0.12, 0.91, 1.4, -0.2)
+    values = ref.evaluate(0.12)
+    out = stiffness_control(state, [0.0], values, law)
+    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = lie_terms(state, [0.0], values, law)
+    assert out.regime == REGIME_VELOCITY and law.u_min < out.u1 < law.u_max
+    L, r = lg_h2[0], -lf_h2 - law.kv * h2
+    assert lf_h2 + L * out.u1 + law.kv * h2 == pytest.approx(
+        -r * law.mu ** 2 / (L * L + law.mu ** 2), rel=1e-9, abs=1e-12)
+    state, feet = (0.12, 0.925, 0.84, -0.35), [0.0, 0.4383]     # just after a slow touch-down
+    values = refs["slow"].evaluate(state[0] - feet[-1])
+    out = stiffness_control(state, feet, values, law)
+    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = lie_terms(state, feet, values, law)
+    assert out.regime == REGIME_DOUBLE
+    assert law.u_min < min(out.u1, out.u2) and max(out.u1, out.u2) < law.u_max
+    A = np.array([lg_lf_h1, lg_h2])
+    r = np.array([-lf2_h1 - law.kd * lf_h1 - law.kp * h1, -lf_h2 - law.kv * h2])
+    closed_loop = A @ [out.u1, out.u2] - r     # (ḧ1 + κd ḣ1 + κp h1, ḣ2 + κv h2)
+    damping = -law.mu ** 2 * np.linalg.solve(A @ A.T + law.mu ** 2 * np.eye(2), r)
+    assert np.allclose(closed_loop, damping, rtol=1e-8, atol=1e-12 * np.max(np.abs(r)))
+    assert np.max(np.abs(closed_loop)) < 1e-2 * np.max(np.abs(r))
+
+
+def test_damped_solve_2x2_is_the_tikhonov_inverse():
+    """Aᵀ(AAᵀ + μ²I)⁻¹ r in closed form: random, near-singular and singular A; μ = 0 is the
+    exact inverse."""
+    rng = np.random.default_rng(7)
+    cases = [rng.normal(size=(2, 2)) * 0.04 for _ in range(20)]
+    cases += [np.array([[0.03, 0.03 + 1e-9], [0.01, 0.01]]), np.array([[0.036, 0.0], [0.02, 0.0]])]
+    for A in cases:
+        r = rng.normal(size=2) * 50
+        for mu in (1e-3, 3e-3):
+            expect = A.T @ np.linalg.solve(A @ A.T + mu * mu * np.eye(2), r)
+            got = damped_solve_2x2(*A.ravel(), *r, mu)
+            assert np.allclose(got, expect, rtol=1e-10, atol=1e-12 * np.abs(expect).max())
+    A, r = cases[0], np.array([1.0, -2.0])
+    assert np.allclose(damped_solve_2x2(*A.ravel(), *r, 0.0), np.linalg.solve(A, r), rtol=1e-12)
+
+
 def test_regimes_and_bounds(refs, law):
     ref = refs["fast"]
     inside = stiffness_control((0.05, 0.92, 1.4, 0.0), [0.0], ref.evaluate(0.05), law)
@@ -163,6 +233,43 @@ def test_schedule_blends_over_three_footfalls_past_the_switch(refs, law):
         GaitSchedule([refs["slow"], refs["fast"]], [])
     smooth = StiffnessController(law, GaitSchedule([refs["slow"], refs["fast"]], [1.0]))
     assert [round(smooth.weight(k), 3) for k in range(6)] == [0, 0.104, 0.352, 0.648, 0.896, 1]
+    # during the blend the reference is the blend of the two at the current weight
+    for blend_k in (1, 2):
+        ctrl.segment, ctrl.blend_k = 0, blend_k
+        expect = blend(refs["slow"], refs["fast"], ctrl.weight())
+        assert ctrl.reference().evaluate(0.05) == expect.evaluate(0.05)
+    ctrl.segment, ctrl.blend_k = 1, 0
+    assert ctrl.reference() is refs["fast"]
+
+
+def _sslip_inputs(x, feet, phase=1):
+    return (x, 0.95, 0.8, 0.0, phase, 0, list(feet))
+
+
+def test_copies_and_snapshots_are_complete_and_independent(refs, law):
+    """The FMU updates a copy at every sample and rolls back to snapshots: a copy's updates
+    leave the original alone, a snapshot restores the state any number of times."""
+    ctrl = StiffnessController(law, GaitSchedule([refs["slow"], refs["fast"]], [0.5]))
+    ctrl.update(*_sslip_inputs(0.0, [0.0]))
+    snap = ctrl.snapshot()
+    twin = copy.copy(ctrl)
+    outs = [twin.update(*_sslip_inputs(c + 0.01, [c])) for c in (0.44, 0.88, 1.32)]
+    assert (twin.footfalls, twin.blend_k) == (3, 2)
+    assert (ctrl.footfalls, ctrl.blend_k, ctrl.last_footfall) == (0, 0, 0.0)
+    assert copy.deepcopy(twin).snapshot() == twin.snapshot()
+    for _ in range(2):
+        twin.restore(snap)
+        assert twin.snapshot() == snap
+        assert [twin.update(*_sslip_inputs(c + 0.01, [c])) for c in (0.44, 0.88, 1.32)] == outs
+    # shared parts are immutable, also in a pickled FMU state
+    for c in (ctrl, pickle.loads(pickle.dumps(ctrl))):
+        with pytest.raises(ValueError):
+            c.reference().y_coef[0] = 0.0
+        with pytest.raises(AttributeError):
+            c.schedule.switch_x = (2.0,)
+    back = pickle.loads(pickle.dumps(twin))
+    assert back.update(*_sslip_inputs(1.8, [1.76])) == copy.copy(twin).update(
+        *_sslip_inputs(1.8, [1.76]))
 
 
 def test_reference_store_round_trip_and_fallback(tmp_path, paper_params, refs):
@@ -179,14 +286,12 @@ def test_reference_store_round_trip_and_fallback(tmp_path, paper_params, refs):
 
 # --- the impact term of a reference taken from one measured step (biped) -------------------
 def _measured_step_reference(refs, v_jump=0.25, phase=0.02, width=0.01):
-    from dataclasses import replace
     return replace(refs["slow"], v_jump=v_jump, v_jump_phase=phase, v_jump_width=width,
                    clamp_phase=True)
 
 
 @pytest.mark.parametrize("width", [0.0, 0.01])
 def test_impact_saw_drops_by_one_and_is_periodic(width):
-    from controller.references import impact_saw
     g = lambda phi: impact_saw(phi, 0.05, width)   # noqa: E731
     assert g(0.0)[0] == pytest.approx(g(1.0)[0], abs=1e-15)
     before, after = g(0.05 - width / 2 - 1e-9)[0], g(0.05 + width / 2 + 1e-9)[0]
@@ -197,6 +302,8 @@ def test_impact_saw_drops_by_one_and_is_periodic(width):
     if width:                                # ... and 1 − 1/width inside it
         assert g(0.05)[1] == pytest.approx(1.0 - 1.0 / width)
     assert g(-0.1) == (g(0.0)[0], 0.0) and g(1.2) == (g(1.0)[0], 0.0)   # held outside
+    phis = np.linspace(0.0, 1.0, 201)           # the per-sample g is the fit's column
+    assert np.array_equal([g(phi)[0] for phi in phis], impact_shape(phis, 0.05, width))
 
 
 def test_impact_term_follows_the_footfall_and_has_analytic_slopes(refs):
@@ -243,7 +350,6 @@ def test_reference_record_round_trip_keeps_the_impact_term(refs):
 def test_step_fit_recovers_a_known_impact(refs):
     """Synthetic step: a smooth series plus J·g(θ; θ_j, w) with θ_j on the sample grid."""
     from orchestration.biped_walk import StepData, fit_step_reference
-    from controller.references import design_matrix, impact_saw
     L, s_td, n = 0.5, -0.25, 600
     theta = np.arange(n) / n
     rng = np.random.default_rng(3)
@@ -264,3 +370,42 @@ def test_step_fit_recovers_a_known_impact(refs):
 def test_blend_refuses_references_with_different_impact_terms(refs):
     with pytest.raises(ValueError, match="impact term"):
         blend(refs["slow"], _measured_step_reference(refs), 0.5)
+
+
+def test_nested_least_squares_is_least_squares_for_every_column_count():
+    """One QR factorisation, the fits of all leading column counts (non-uniform θ grid)."""
+    rng = np.random.default_rng(5)
+    theta = np.sort(rng.uniform(0.0, 1.0, 300))
+    f = np.exp(np.sin(2 * np.pi * theta)) + 0.3 * theta
+    X = design_matrix(theta, 12)
+    fits = NestedLeastSquares(X)
+    errors = fits.max_errors(f)
+    for p in (1, 2, 5, 13, 25):
+        c = np.linalg.lstsq(X[:, :p], f, rcond=None)[0]
+        assert np.allclose(fits.coefficients(f, p), c, rtol=1e-12, atol=1e-13)
+        assert errors[p - 1] == pytest.approx(np.max(np.abs(X[:, :p] @ c - f)), rel=1e-9)
+    assert np.allclose(fits.residual(f), f - X @ c, atol=1e-13)
+
+
+def test_series_with_impact_recovers_a_known_drop_and_is_the_joint_least_squares():
+    rng = np.random.default_rng(11)
+    theta = np.sort(rng.uniform(0.0, 1.0, 500))
+    X = design_matrix(theta, 6)
+    coef = rng.normal(0.0, 0.05, X.shape[1])
+    phases, widths = theta[theta < 0.1], (0.0, 0.01, 0.02)
+    f = X @ coef + 0.3 * impact_shape(theta, phases[9], 0.01)
+    c, jump, phase, width = fit_series_with_impact(X, theta, f, phases, widths)
+    assert (phase, width) == (phases[9], 0.01) and jump == pytest.approx(0.3, abs=1e-12)
+    assert np.allclose(c, coef, atol=1e-12)
+    # on noisy data: the chosen pair has the least joint least-squares residual
+    noisy = f + rng.normal(0.0, 0.01, len(f))
+    c, jump, phase, width = fit_series_with_impact(X, theta, noisy, phases, widths)
+
+    def joint(phase, width):
+        A = np.column_stack([X, impact_shape(theta, phase, width)])
+        sol = np.linalg.lstsq(A, noisy, rcond=None)[0]
+        return sol, float(np.sum((A @ sol - noisy) ** 2))
+
+    sol, best = joint(phase, width)
+    assert np.allclose(c, sol[:-1], atol=1e-12) and jump == pytest.approx(sol[-1], abs=1e-12)
+    assert all(joint(p, w)[1] >= best * (1 - 1e-12) for w in widths for p in phases[::7])
