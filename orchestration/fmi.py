@@ -165,23 +165,32 @@ class FmiInstance:
         return [(v.name, v.type) for v in self.description.modelVariables
                 if v.causality == "output" and v.type in CTYPES]
 
-    def select_outputs(self, names: list[str]) -> None:
-        """Read these outputs at every :meth:`read_outputs`, into ``values`` in this order."""
-        self._readers = []
-        order = []
+    def feedthrough_outputs(self) -> set[str]:
+        """Outputs that depend directly on an input (ModelStructure; undeclared: all)."""
+        return {u.variable.name for u in self.description.outputs
+                if u.dependencies is None or u.dependencies}
+
+    def select_outputs(self, names: list[str], feedthrough: list[str]) -> None:
+        """:meth:`read_outputs` reads ``names`` into ``values`` in this order;
+        :meth:`read_feedthrough` only the ``feedthrough`` ones among them."""
+        self._readers = self._readers_for(names, names)
+        self._feedthrough_readers = self._readers_for([n for n in names if n in feedthrough],
+                                                      names)
+        self.values = [0] * len(names)
+
+    def _readers_for(self, subset: list[str], names: list[str]) -> list:
+        """Per FMI type: (function, name, value references, count, buffer, positions in
+        ``names``) for the outputs ``subset``."""
+        readers = []
         for fmi_type in CTYPES:
-            group = [n for n in names if self.variables[n].type == fmi_type]
+            group = [n for n in subset if self.variables[n].type == fmi_type]
             if group:
                 element, getter, _ = CTYPES[fmi_type]
                 vrs = (fmi2ValueReference * len(group))(
                     *[self.variables[n].valueReference for n in group])
-                self._readers.append((self._raw[getter], getter, vrs, len(group),
-                                      (element * len(group))()))
-                order += group
-        position = {n: i for i, n in enumerate(order)}
-        self._permutation = [position[n] for n in names]
-        self._identity = self._permutation == list(range(len(names)))
-        self.values = [0] * len(names)
+                readers.append((self._raw[getter], getter, vrs, len(group),
+                                (element * len(group))(), _slots([names.index(n) for n in group])))
+        return readers
 
     def connect_inputs(self, links: list) -> None:
         """Wire inputs: ``links`` are (input variable, source instance, source index)."""
@@ -225,11 +234,21 @@ class FmiInstance:
 
     # .. stepping ..
     def read_outputs(self) -> None:
-        values = []
-        for function, name, vrs, count, buffer in self._readers:
+        self.values = self._read(self._readers, [0] * len(self.values))
+
+    def read_feedthrough(self) -> None:
+        if self._feedthrough_readers:
+            self.values = self._read(self._feedthrough_readers, list(self.values))
+
+    def _read(self, readers, values: list) -> list:
+        for function, name, vrs, count, buffer, slots in readers:
             self._status(name, function(self.handle, vrs, count, buffer))
-            values += buffer[:]
-        self.values = values if self._identity else [values[i] for i in self._permutation]
+            if isinstance(slots, slice):
+                values[slots] = buffer[:]
+            else:
+                for position, value in zip(slots, buffer):
+                    values[position] = value
+        return values
 
     def pull_inputs(self) -> None:
         """Set every connected input from its source's last read outputs."""
@@ -294,6 +313,13 @@ class FmiInstance:
             if self.failed_status != fmi2Fatal:
                 _quietly(lambda: self.fmu.fmi2FreeInstance(self.handle))
         _LOG_SINKS.pop(self._environment, None)
+
+
+def _slots(positions: list[int]):
+    """A slice where the positions are consecutive (one list assignment), else the list."""
+    if positions == list(range(positions[0], positions[0] + len(positions))):
+        return slice(positions[0], positions[0] + len(positions))
+    return positions
 
 
 def _quietly(action) -> None:

@@ -69,16 +69,30 @@ class LocalInstance:
         return [(v.name, v.type) for v in self.component.variables
                 if v.causality == OUTPUT and v.type != STRING]
 
-    def select_outputs(self, names: list[str]) -> None:
-        self._readers, order = [], []
-        for fmi_type in {self._variables[n][1].type: None for n in names}:
-            group = [n for n in names if self._variables[n][1].type == fmi_type]
-            self._readers.append((tuple(self._variables[n][0] for n in group), fmi_type))
-            order += group
-        position = {n: i for i, n in enumerate(order)}
-        self._permutation = [position[n] for n in names]
-        self._identity = self._permutation == list(range(len(names)))
+    def feedthrough_outputs(self) -> set[str]:
+        """Outputs that depend directly on an input (``depends_on`` None or not empty)."""
+        return {v.name for v in self.component.variables
+                if v.causality == OUTPUT and (v.depends_on is None or v.depends_on)}
+
+    def select_outputs(self, names: list[str], feedthrough: list[str]) -> None:
+        """:meth:`read_outputs` reads ``names`` into ``values`` in this order;
+        :meth:`read_feedthrough` only the ``feedthrough`` ones among them."""
+        self._readers = self._readers_for(names, names)
+        self._feedthrough_readers = self._readers_for([n for n in names if n in feedthrough],
+                                                      names)
         self.values = [0] * len(names)
+
+    def _readers_for(self, subset: list[str], names: list[str]) -> list:
+        """Per FMI type: (component indices, type, positions in ``names``) of ``subset``."""
+        readers = []
+        for fmi_type in {self._variables[n][1].type: None for n in subset}:
+            group = [n for n in subset if self._variables[n][1].type == fmi_type]
+            positions = [names.index(n) for n in group]
+            consecutive = positions == list(range(positions[0], positions[0] + len(group)))
+            readers.append((tuple(self._variables[n][0] for n in group), fmi_type,
+                            slice(positions[0], positions[0] + len(group)) if consecutive
+                            else positions))
+        return readers
 
     def connect_inputs(self, links: list) -> None:
         self._input_groups = []
@@ -106,17 +120,24 @@ class LocalInstance:
         self.initialized = True
 
     def read_outputs(self) -> None:
+        self.values = self._read(self._readers, [0] * len(self.values))
+
+    def read_feedthrough(self) -> None:
+        if self._feedthrough_readers:
+            self.values = self._read(self._feedthrough_readers, list(self.values))
+
+    def _read(self, readers, values: list) -> list:
         get = self.component.get
         try:
-            if len(self._readers) == 1:
-                values = get(*self._readers[0])
-            else:
-                values = []
-                for indices, fmi_type in self._readers:
-                    values += get(indices, fmi_type)
+            for indices, fmi_type, slots in readers:
+                if isinstance(slots, slice):
+                    values[slots] = get(indices, fmi_type)
+                else:
+                    for position, value in zip(slots, get(indices, fmi_type)):
+                        values[position] = value
         except Exception as error:
             raise self._failure("get", error) from error
-        self.values = values if self._identity else [values[i] for i in self._permutation]
+        return values
 
     def pull_inputs(self) -> None:
         set_values = self.component.set

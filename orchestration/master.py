@@ -204,7 +204,7 @@ class _Master:
             instance, variable = split_name(qualified)
             needed[instance].append(variable)
         for instance in self.instances:
-            instance.select_outputs(needed[instance.name])
+            instance.select_outputs(needed[instance.name], instance.feedthrough_outputs())
         position = {}
         for k, instance in enumerate(self.instances):
             for j, variable in enumerate(needed[instance.name]):
@@ -278,14 +278,15 @@ class _Master:
 
     def _exchange(self) -> None:
         """Exchange values at the new communication point without stepping: inputs take the
-        outputs just computed and direct-feedthrough outputs follow them, so indicators and
-        recorded values computed from other instances' outputs (e.g. a controller's
-        switching surface) belong to this point, not to the step's start."""
+        outputs just computed and direct-feedthrough outputs follow them (only those are read
+        again), so indicators and recorded values computed from other instances' outputs
+        (e.g. a controller's switching surface) belong to this point, not to the step's
+        start."""
         for instance in self.step_order:
             if instance.has_inputs:
                 self.active = instance
                 instance.pull_inputs()
-                instance.read_outputs()
+                instance.read_feedthrough()
 
     def _jacobi_step(self, time: float, step_size: float) -> None:
         self.time = time

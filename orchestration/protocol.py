@@ -5,7 +5,9 @@ small set of calls, whatever runs behind it: an FMU through fmpy (``orchestratio
 or a component object in this process (``orchestration/local.py``)::
 
     instance.output_table()             # [(name, FMI type)] of the outputs
-    instance.select_outputs(names)      # read these into instance.values, in this order
+    instance.feedthrough_outputs()      # names of those that depend directly on an input
+    instance.select_outputs(names, ft)  # read these into instance.values, in this order
+    instance.read_feedthrough()         # read again only those of ``ft`` (after inputs)
     instance.connect_inputs(links)      # (input, source instance, index in source.values)
     instance.setup(start, stop); instance.set_value(name, value)
     instance.enter_initialization(); instance.exit_initialization()

@@ -23,7 +23,7 @@ from .component import (INPUT, OUTPUT, PARAMETER, Component, ComponentError, boo
                         real, string)
 from .contact import ContactParams
 from .dc_motor import DcMotorParams
-from .ideal_actuator import LEGS, IdealActuatorParams, IdealKneeActuator, clipped_stiffness
+from .ideal_actuator import LEGS, IdealActuatorParams, IdealKneeActuator
 from .params import PAPER_SSLIP, SLOW_GAIT_START, SslipParams, check_alpha0, check_positive
 from .sslip import SslipSimulator
 from .sslip_kernel import OUTPUT_NAMES
@@ -286,41 +286,42 @@ class KneeActuatorComponent(Component):
         try:
             if self["mode"] == MODE_VSAUT2:
                 params = self._vsa_params()
-                pivot = pivot_for_stiffness(params, self._knees("zeta_cmd"))
-                self._publish("zeta", lever_stiffness(params, pivot))
-                self._publish("pivot", pivot)
+                pivot = pivot_for_stiffness(params, np.array(self._knees("zeta_cmd")))
+                self._publish("zeta", lever_stiffness(params, pivot).tolist())
+                self._publish("pivot", pivot.tolist())
             else:
-                self._publish("zeta", clipped_stiffness(self._knees("zeta_cmd"),
-                                                        self["zeta_min"], self["zeta_max"]))
+                self._publish("zeta", self._clipped(self._knees("zeta_cmd")))
                 self._publish("pivot", (0.0, 0.0))
         except ComponentError:
             return
         self._publish("beta_eq", self._knees("beta_eq_cmd"))
 
     def compute_outputs(self):
+        actuator = self.actuator
         if self["mode"] == MODE_VSAUT2:
-            self._publish("zeta", self.actuator.zeta)
-            self._publish("beta_eq", self.actuator.beta_eq)
-            self._publish("pivot", self.actuator.p)
-            return
-        zeta, beta_eq = self.actuator.outputs(self._knees("zeta_cmd"), self._knees("beta_eq_cmd"))
-        self._publish("zeta", zeta)
-        self._publish("beta_eq", beta_eq)
-        self._publish("pivot", (0.0, 0.0))
+            self._publish("zeta", actuator.zeta.tolist())
+            self._publish("beta_eq", actuator.beta_eq.tolist())
+            self._publish("pivot", actuator.p.tolist())
+        elif actuator.params.tau == 0.0:     # direct feedthrough of the commands
+            self._publish("zeta", self._clipped(self._knees("zeta_cmd")))
+            self._publish("beta_eq", self._knees("beta_eq_cmd"))
+        else:
+            self._publish("zeta", actuator.zeta.tolist())
+            self._publish("beta_eq", actuator.beta_eq.tolist())
 
     def advance(self, t, h):
         self.actuator.step(h, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"),
                            self._knees("beta"), self._knees("dbeta"))
         if self["mode"] == MODE_IDEAL:
-            self._publish("power", self.actuator.power)
-            self._publish("E_act", self.actuator.energy)
+            self._publish("power", self.actuator.power.tolist())
+            self._publish("E_act", self.actuator.energy.tolist())
             return True
         energies = self.actuator.step_energies
         spring = energies[:, E_PORT1] + energies[:, E_PORT2]
-        self._publish("E_act", spring)
-        self._publish("power", spring / h)
-        self._publish("power_stiffness", energies[:, E_EL1] / h)
-        self._publish("power_equilibrium", energies[:, E_EL2] / h)
+        self._publish("E_act", spring.tolist())
+        self._publish("power", (spring / h).tolist())
+        self._publish("power_stiffness", (energies[:, E_EL1] / h).tolist())
+        self._publish("power_equilibrium", (energies[:, E_EL2] / h).tolist())
         return True
 
     def model_state(self):
@@ -328,6 +329,10 @@ class KneeActuatorComponent(Component):
 
     def restore_model_state(self, state):
         self.actuator.restore(state)
+
+    def _clipped(self, zeta_cmd) -> tuple[float, float]:
+        low, high = self["zeta_min"], self["zeta_max"]
+        return tuple(min(max(z, low), high) for z in zeta_cmd)
 
     def _params(self) -> IdealActuatorParams:
         return IdealActuatorParams(zeta0=self["zeta0"], zeta_min=self["zeta_min"],
@@ -342,12 +347,18 @@ class KneeActuatorComponent(Component):
             raise ComponentError(re.sub(r"^parameter (\w+)", rf"parameter {VSA_PREFIX}\1",
                                         str(error))) from None
 
-    def _knees(self, prefix: str) -> np.ndarray:
-        return np.array([self[f"{prefix}_{leg}"] for leg in LEGS], dtype=float)
+    def _knees(self, prefix: str) -> tuple[float, float]:
+        left, right = _KNEE_SLOTS[prefix]
+        return self.values[left], self.values[right]
 
     def _publish(self, prefix: str, values) -> None:
-        for leg, value in zip(LEGS, values):
-            self[f"{prefix}_{leg}"] = float(value)
+        left, right = _KNEE_SLOTS[prefix]
+        self.values[left], self.values[right] = values
+
+
+_KNEE_SLOTS = {prefix: tuple(KneeActuatorComponent.index[f"{prefix}_{leg}"] for leg in LEGS)
+               for prefix in ("zeta_cmd", "beta_eq_cmd", "beta", "dbeta", "zeta", "beta_eq",
+                              "power", "E_act", "power_stiffness", "power_equilibrium", "pivot")}
 
 
 # --- 4-link biped plant (Sec. V) ---------------------------------------------------------------
