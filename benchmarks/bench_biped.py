@@ -1,22 +1,72 @@
 """Speed of the biped plant (plant/biped.py). Printed, never asserted.
 
-Wall time per simulated second for
-  * the drop test (2 cm drop, feet 0.3 m apart, ζ = 196.6 N m/rad, hip PD sampled at 1 ms):
-    the first 0.5 s (impact, bounce) and 0.5–3 s (settling, standing);
-  * flight without contact (free fall with moving legs);
-  * standing with advance() every 0.1 ms instead of 1 ms (restart cost);
+  * walking: the passive walk (Fig. 11, 2 s) run once under the in-process master, its
+    plant inputs at every communication point replayed on a fresh plant: µs per 1 ms
+    communication step (advance() + outputs()), the compiled DOP853 ("DOP853") against
+    scipy's solver stepped from Python ("scipy-DOP853", what advance() did before), at the
+    walk's tolerances and at the defaults; and the master's trials per located event;
+  * wall time per simulated second for the drop test (2 cm drop, feet 0.3 m apart,
+    ζ = 196.6 N m/rad, hip PD sampled at 1 ms): the first 0.5 s (impact, bounce) and
+    0.5–3 s (settling, standing); flight without contact (free fall with moving legs);
+    standing with advance() every 0.1 ms instead of 1 ms (restart cost);
 with the numba-compiled kernel and, in a subprocess, in plain Python (as inside an FMU,
-VSKWALK_NO_NUMBA=1). Run: ``python benchmarks/bench_biped.py``.
+VSKWALK_NO_NUMBA=1); then the drop under the master with FMUs.
+Run: ``python benchmarks/bench_biped.py`` (``--walk``: the walking comparison only).
 """
 import os
 import subprocess
 import sys
 import time
 
+import _common  # noqa: F401  (project root on sys.path)
+
 from plant.biped import BipedSimulator, standing_state
 from plant.biped_model import BipedParams
 
 ZETA0 = 196.6
+WALK_TIME = 2.0
+
+
+def recorded_walk():
+    """(start state, master result) of the passive walk under the in-process master."""
+    from orchestration import biped_walk as bw
+    state, _ = bw.vlo_start(BipedParams(), bw.PASSIVE_CONTROL, bw.PASSIVE_START)
+    return state, bw.run_passive(WALK_TIME)
+
+
+def replay(state, data, method, rtol, atol):
+    """Wall seconds of the plant calls replaying the recorded inputs at every point."""
+    sim = BipedSimulator(BipedParams(), state, method=method, rtol=rtol, atol=atol)
+    columns = [data[c] for c in ("actuator.zeta_left", "actuator.zeta_right",
+                                 "actuator.beta_eq_left", "actuator.beta_eq_right",
+                                 "controller.hip_torque_cmd")]
+    times = data["time"]
+    wall = 0.0
+    for k in range(len(times) - 1):
+        z_l, z_r, b_l, b_r, tau = (float(c[k]) for c in columns)
+        start = time.perf_counter()
+        sim.set_knee(z_l, z_r, b_l, b_r)
+        sim.set_hip_torque(tau)
+        sim.outputs()
+        sim.advance(float(times[k + 1]))
+        wall += time.perf_counter() - start
+    return wall
+
+
+def walking():
+    from orchestration.biped_walk import SIM_OPTIONS
+    recorded_walk()                                  # compile and load outside the timing
+    state, result = recorded_walk()
+    steps = round(WALK_TIME / 1e-3)
+    trials = [e.iterations for e in result.events]
+    print(f"[numba] passive walk, {WALK_TIME:g} s, {len(result.events)} events located by the "
+          f"master in {min(trials)}–{max(trials)} trials each")
+    for label, tol in (("walk's", SIM_OPTIONS), ("default", {"rtol": 1e-8, "atol": 1e-9})):
+        cost = {m: min(replay(state, result.data, m, **tol) for _ in range(3)) / steps * 1e6
+                for m in ("DOP853", "scipy-DOP853")}
+        print(f"[numba] walking, {label} tolerances (rtol {tol['rtol']:g}, atol {tol['atol']:g}):"
+              f" {cost['DOP853']:.0f} µs per 1 ms step compiled, {cost['scipy-DOP853']:.0f} µs "
+              f"with scipy's DOP853: {cost['scipy-DOP853'] / cost['DOP853']:.1f}x")
 
 
 def drop_run(t_end, h=1e-3, sub=1, t_split=0.5):
@@ -93,13 +143,16 @@ def under_master(fmu_numba: bool, T=0.5):
 
 
 if __name__ == "__main__":
-    if "--plain" in sys.argv:
+    if "--walk" in sys.argv:
+        walking()
+    elif "--plain" in sys.argv:
         main(plain=True)
     elif "--master" in sys.argv:
         under_master(fmu_numba="--numba" in sys.argv)
         sys.stdout.flush()
         os._exit(0)   # pythonfmu at interpreter shutdown, see tests/conftest.py
     else:
+        walking()
         main()
         env = dict(os.environ, VSKWALK_NO_NUMBA="1")
         subprocess.run([sys.executable, __file__, "--plain"], env=env, check=True)

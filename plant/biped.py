@@ -2,11 +2,11 @@
 
 Physics in :mod:`plant.biped_model` (EOM), :mod:`plant.contact` (Hunt–Crossley feet,
 stick-spring friction) and :mod:`plant.dc_motor` (hip drive). The contact is compliant, so
-touch-down and lift-off need no discrete state change: the ODE is one smooth-enough system
-integrated across them by an error-controlled solver, and the phase, stance and leading leg
-are functions of the state. Inputs (knee stiffness and equilibrium from the knee actuator,
-hip torque command) are held constant between calls of :meth:`BipedSimulator.advance`.
-See docs/biped.md.
+touch-down and lift-off need no discrete state change: the ODE is one system, integrated by
+:mod:`plant.dop853` with a step landing on every touch-down and lift-off, and the phase,
+stance and leading leg are functions of the state. Inputs (knee stiffness and equilibrium
+from the knee actuator, hip torque command) are held constant between calls of
+:meth:`BipedSimulator.advance`. See docs/biped.md.
 """
 from __future__ import annotations
 
@@ -14,22 +14,158 @@ import copy
 import math
 
 import numpy as np
-from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
+from scipy.integrate import DOP853
 
 from . import biped_model as bm
-from .biped_model import LEFT, RIGHT, BipedParams, leg_length
+from ._jit import njit
+from .biped_model import (
+    D_ECONTACT,
+    D_EGRAV,
+    D_EKIN,
+    D_ESPRING,
+    D_FN,
+    D_FT,
+    D_GAP,
+    D_I_HIP,
+    D_P_ELEC,
+    D_SIZE,
+    D_STICK,
+    D_TAU_HIP,
+    D_TKNEE,
+    D_V_HIP,
+    D_XF,
+    D_YF,
+    H_EVENT,
+    H_S,
+    H_STEP,
+    H_T,
+    H_U,
+    HS_SIZE,
+    IBE,
+    ITH,
+    IX,
+    IY,
+    LEFT,
+    NQ,
+    NS,
+    P_YFALL,
+    RIGHT,
+    U_BEQ,
+    U_TAU,
+    U_ZETA,
+    BipedParams,
+    leg_length,
+)
+from .dop853 import integrate
 from .params import ParameterError, check_finite, check_positive
 
 PHASE_SS, PHASE_DS, PHASE_FLIGHT, PHASE_FALLEN = 1, 2, 3, 4
-METHODS = {"DOP853": DOP853, "RK45": RK45, "Radau": Radau, "BDF": BDF, "LSODA": LSODA}
+# "DOP853": the compiled integrator of plant/dop853.py; "scipy-DOP853": scipy's solver
+# stepped directly (no contact-change location), the reference it is checked against
+METHODS = ("DOP853", "scipy-DOP853")
 ZETA_MAX_EXTRA = 1000.0     # Sec. VII-B: ζ ∈ [0, ζ0 + 1000] N m/rad
 
-# snapshot layout: t, state, inputs, next step size
-_T = 0
-_S = 1
-_U = _S + bm.NS
-_H = _U + bm.NU
-_SIZE = _H + 1
+# --- outputs -----------------------------------------------------------------------------
+# (name, kind, per leg): a per-leg entry is two outputs, name_left then name_right
+_OUTPUT_SPEC = (
+    ("x", "real", False), ("y", "real", False), ("vx", "real", False), ("vy", "real", False),
+    ("theta", "real", True), ("beta", "real", True), ("dtheta", "real", True),
+    ("dbeta", "real", True), ("hip_angle", "real", False), ("dhip_angle", "real", False),
+    ("alpha", "real", True), ("L", "real", True), ("c", "real", True),
+    ("foot_y", "real", True), ("contact", "boolean", True), ("Fn", "real", True),
+    ("Ft", "real", True), ("stick", "boolean", True), ("phase", "integer", False),
+    ("stance_leg", "integer", False), ("leading_leg", "integer", False),
+    ("E_kin", "real", False), ("E_grav", "real", False), ("E_spring", "real", False),
+    ("E_contact", "real", False), ("E_total", "real", False), ("hip_torque", "real", False),
+    ("hip_power", "real", False), ("hip_current", "real", False),
+    ("hip_voltage", "real", False), ("hip_power_elec", "real", False),
+    ("knee_torque", "real", True), ("zeta", "real", True), ("beta_eq", "real", True),
+    ("hip_torque_cmd", "real", False), ("ev_touchdown", "real", False),
+    ("ev_liftoff", "real", False), ("event_time", "real", False),
+)
+OUTPUTS = tuple((f"{name}_{side}" if per_leg else name, kind)
+                for name, kind, per_leg in _OUTPUT_SPEC
+                for side in (("left", "right") if per_leg else ("",)))
+_FIRST = np.cumsum([0] + [2 if per_leg else 1 for *_, per_leg in _OUTPUT_SPEC]).tolist()
+# index in OUTPUTS of each spec entry (of its _left output for a per-leg one), in spec order
+(O_X, O_Y, O_VX, O_VY, O_THETA, O_BETA, O_DTHETA, O_DBETA, O_HIP_ANGLE, O_DHIP_ANGLE,
+ O_ALPHA, O_L, O_C, O_FOOT_Y, O_CONTACT, O_FN, O_FT, O_STICK, O_PHASE, O_STANCE, O_LEADING,
+ O_E_KIN, O_E_GRAV, O_E_SPRING, O_E_CONTACT, O_E_TOTAL, O_HIP_TORQUE, O_HIP_POWER,
+ O_HIP_CURRENT, O_HIP_VOLTAGE, O_HIP_POWER_ELEC, O_KNEE_TORQUE, O_ZETA, O_BETA_EQ,
+ O_HIP_TORQUE_CMD, O_EV_TOUCHDOWN, O_EV_LIFTOFF, O_EVENT_TIME) = _FIRST[:-1]
+_NAMES = tuple(name for name, _ in OUTPUTS)
+_BOOLEANS = tuple(name for name, kind in OUTPUTS if kind == "boolean")
+_INTEGERS = tuple(name for name, kind in OUTPUTS if kind == "integer")
+
+
+@njit(cache=True)
+def fill_outputs(hs, P, out):
+    """All outputs at the state and inputs in hs, in the order of OUTPUTS (booleans 0/1).
+
+    Roles (functions of the state): phase 4 (fallen) below y_fall, else 2 with both feet
+    loaded, 1 with one, 3 with none; stance leg the loaded foot in SS, the rear foot in DS,
+    the lower one otherwise; leading leg the front foot in DS, −1 otherwise. Touch-down and
+    lift-off indicator: the larger of the feet's contact functions (plant.contact.contact_gap),
+    negative exactly in double support.
+    """
+    s = hs[H_S:H_U].copy()
+    u = hs[H_U:H_STEP].copy()
+    ds = np.empty(NS)
+    D = np.empty(D_SIZE)
+    bm.evaluate(s, P, u, ds, D)
+    x, y = s[IX], s[IY]
+    out[O_X], out[O_Y], out[O_VX], out[O_VY] = x, y, s[NQ + IX], s[NQ + IY]
+    for i in range(2):
+        xf, yf = D[D_XF + i], D[D_YF + i]
+        out[O_THETA + i] = s[ITH + i]
+        out[O_BETA + i] = s[IBE + i]
+        out[O_DTHETA + i] = s[NQ + ITH + i]
+        out[O_DBETA + i] = s[NQ + IBE + i]
+        # virtual-leg angle of attack, S-SLIP convention (Fig. 2): atan2(y − y_F, x_F − x)
+        out[O_ALPHA + i] = math.atan2(y - yf, xf - x)
+        out[O_L + i] = math.hypot(x - xf, y - yf)      # virtual-leg length, eq. (3)
+        out[O_C + i] = xf
+        out[O_FOOT_Y + i] = yf
+        out[O_CONTACT + i] = 1.0 if D[D_FN + i] > 0.0 else 0.0
+        out[O_FN + i] = D[D_FN + i]
+        out[O_FT + i] = D[D_FT + i]
+        out[O_STICK + i] = D[D_STICK + i]
+        out[O_KNEE_TORQUE + i] = D[D_TKNEE + i]
+        out[O_ZETA + i] = u[U_ZETA + i]
+        out[O_BETA_EQ + i] = u[U_BEQ + i]
+    loaded_l, loaded_r = D[D_FN] > 0.0, D[D_FN + 1] > 0.0
+    if y < P[P_YFALL]:
+        phase = PHASE_FALLEN
+    elif loaded_l and loaded_r:
+        phase = PHASE_DS
+    elif loaded_l or loaded_r:
+        phase = PHASE_SS
+    else:
+        phase = PHASE_FLIGHT
+    if phase == PHASE_SS:
+        stance = LEFT if loaded_l else RIGHT
+    elif phase == PHASE_DS:
+        stance = LEFT if D[D_XF] <= D[D_XF + 1] else RIGHT
+    else:
+        stance = LEFT if D[D_YF] <= D[D_YF + 1] else RIGHT
+    out[O_PHASE] = phase
+    out[O_STANCE] = stance
+    out[O_LEADING] = 1 - stance if phase == PHASE_DS else -1
+    out[O_HIP_ANGLE] = s[ITH + 1] - s[ITH]
+    w_hip = s[NQ + ITH + 1] - s[NQ + ITH]
+    out[O_DHIP_ANGLE] = w_hip
+    out[O_E_KIN], out[O_E_GRAV] = D[D_EKIN], D[D_EGRAV]
+    out[O_E_SPRING], out[O_E_CONTACT] = D[D_ESPRING], D[D_ECONTACT]
+    out[O_E_TOTAL] = D[D_EKIN] + D[D_EGRAV] + D[D_ESPRING] + D[D_ECONTACT]
+    out[O_HIP_TORQUE] = D[D_TAU_HIP]
+    out[O_HIP_POWER] = D[D_TAU_HIP] * w_hip
+    out[O_HIP_CURRENT], out[O_HIP_VOLTAGE] = D[D_I_HIP], D[D_V_HIP]
+    out[O_HIP_POWER_ELEC] = D[D_P_ELEC]
+    out[O_HIP_TORQUE_CMD] = u[U_TAU]
+    ev = max(D[D_GAP], D[D_GAP + 1])
+    out[O_EV_TOUCHDOWN] = ev
+    out[O_EV_LIFTOFF] = ev
+    out[O_EVENT_TIME] = hs[H_EVENT]
 
 
 def standing_state(params: BipedParams, feet_apart: float = 0.3, drop: float = 0.0,
@@ -64,14 +200,19 @@ def standing_state(params: BipedParams, feet_apart: float = 0.3, drop: float = 0
 
 
 class BipedSimulator:
-    """The biped's ODE, integrated by a scipy.integrate solver between input changes.
+    """The biped's ODE, integrated between input changes.
 
     ``state``: array (q, q̇, z_l, z_r) of size 14 (see :func:`standing_state`);
     inputs start at ζ = ζ0, β_eq = β0 and zero hip torque unless given.
-    ``method`` is a scipy OdeSolver name (DOP853 default); ``rtol``/``atol`` its tolerances,
-    ``max_step`` its largest step. The step size the solver reached is carried over from one
-    :meth:`advance` to the next (and is part of the snapshot), so the result depends on the
-    call boundaries only through the restart at each of them, at the tolerance level.
+    ``method`` "DOP853" (the compiled integrator of :mod:`plant.dop853`, which lands a step on
+    every touch-down and lift-off) or "scipy-DOP853" (scipy's solver, the reference);
+    ``rtol``/``atol`` its tolerances, ``max_step`` its largest step. The step size reached is
+    carried over from one :meth:`advance` to the next, so the result depends on the call
+    boundaries only through the restart at each of them, at the tolerance level.
+
+    The whole state — time, state, inputs, step size, last event time (layout ``H_*`` of
+    :mod:`plant.biped_model`) — is the float64 array ``hs``; change it only through the
+    methods (they drop the cached outputs).
     """
 
     def __init__(self, params: BipedParams, state, t0: float = 0.0,
@@ -84,29 +225,29 @@ class BipedSimulator:
         self.params = params
         self.P = params.kernel_array()
         if method not in METHODS:
-            raise ParameterError(f"method must be one of {sorted(METHODS)}, got {method!r}")
+            raise ParameterError(f"method must be one of {list(METHODS)}, got {method!r}")
         self.method = method
         self.rtol = check_positive("rtol", rtol)
         self.atol = check_positive("atol", atol)
         self.max_step = check_positive("max_step", max_step, "s")
         state = np.asarray(state, dtype=np.float64)
-        if state.shape != (bm.NS,):
-            raise ParameterError(f"state must have {bm.NS} entries (q, dq, z_l, z_r), got "
+        if state.shape != (NS,):
+            raise ParameterError(f"state must have {NS} entries (q, dq, z_l, z_r), got "
                                  f"shape {state.shape}")
         if not np.all(np.isfinite(state)):
             raise ParameterError("state must be finite")
-        self.hs = np.zeros(_SIZE)
-        self.hs[_T] = check_finite("t0", t0)
-        self.hs[_S:_U] = state
+        self.hs = np.zeros(HS_SIZE)
+        self.hs[H_T] = check_finite("t0", t0)
+        self.hs[H_S:H_U] = state
         if params.pin_hip:
-            self.hs[_S + bm.NQ + bm.IX] = self.hs[_S + bm.NQ + bm.IY] = 0.0
-        self.hs[_H] = 1e-4
+            self.hs[H_S + NQ + IX] = self.hs[H_S + NQ + IY] = 0.0
+        self.hs[H_STEP] = 1e-4
+        self.hs[H_EVENT] = math.nan
+        self._outputs = None
         z = zeta or (params.zeta0, params.zeta0)
         b = beta_eq or (params.beta0, params.beta0)
         self.set_knee(z[0], z[1], b[0], b[1])
         self.set_hip_torque(hip_torque)
-        self._ds = np.empty(bm.NS)
-        self._D = np.empty(bm.D_SIZE)
 
     @classmethod
     def standing(cls, params: BipedParams | None = None, feet_apart: float = 0.3,
@@ -128,53 +269,67 @@ class BipedSimulator:
             v = check_finite(name, v)
             if not 0.0 < v < 2.0 * math.pi:
                 raise ParameterError(f"{name} must lie in (0, 2 pi) rad, got {v!r}")
-        self.hs[_U + bm.U_ZETA:_U + bm.U_ZETA + 2] = (zeta_left, zeta_right)
-        self.hs[_U + bm.U_BEQ:_U + bm.U_BEQ + 2] = (beta_eq_left, beta_eq_right)
+        self.hs[H_U + U_ZETA:H_U + U_ZETA + 2] = (zeta_left, zeta_right)
+        self.hs[H_U + U_BEQ:H_U + U_BEQ + 2] = (beta_eq_left, beta_eq_right)
+        self._outputs = None
 
     def set_hip_torque(self, cmd: float):
         """Hip torque command (N m at the joint, on θ_r − θ_l); the motor may limit it."""
-        self.hs[_U + bm.U_TAU] = check_finite("hip_torque_cmd", cmd)
+        self.hs[H_U + U_TAU] = check_finite("hip_torque_cmd", cmd)
+        self._outputs = None
 
     # --- running ------------------------------------------------------------------------
-    def _fun(self, t, s):
-        bm.evaluate(s, self.P, self.hs[_U:_H], self._ds, self._D)
-        return self._ds.copy()
-
     def advance(self, t_end: float):
         """Integrate from the current time to ``t_end`` with the held inputs."""
         t_end = check_finite("t_end", t_end)
-        t0 = self.hs[_T]
+        t0 = self.hs[H_T]
         if t_end < t0:
             raise ParameterError(f"t_end must be >= the current time {t0!r}, got {t_end!r}")
+        self._outputs = None
+        if self.method == "scipy-DOP853":
+            self._advance_scipy(t_end)
+            return
+        reached = integrate(self.hs, self.P, t_end, self.rtol, self.atol, self.max_step)
+        if reached < t_end:
+            raise RuntimeError(f"biped integration failed at t = {reached!r}: step size "
+                               "below 10 ulp of t")
+
+    def _advance_scipy(self, t_end: float):
+        self.hs[H_EVENT] = math.nan
+        t0 = self.hs[H_T]
         if t_end == t0:
             return
-        solver = METHODS[self.method](self._fun, t0, self.hs[_S:_U].copy(), t_end,
-                                      rtol=self.rtol, atol=self.atol, max_step=self.max_step,
-                                      first_step=min(self.hs[_H], t_end - t0))
-        h_next = self.hs[_H]
+        u = self.hs[H_U:H_STEP].copy()
+        ds = np.empty(NS)
+        D = np.empty(D_SIZE)
+
+        def fun(t, s):
+            bm.evaluate(s, self.P, u, ds, D)
+            return ds.copy()
+
+        solver = DOP853(fun, t0, self.hs[H_S:H_U].copy(), t_end, rtol=self.rtol,
+                        atol=self.atol, max_step=self.max_step,
+                        first_step=min(self.hs[H_STEP], t_end - t0))
+        h_next = self.hs[H_STEP]
         while solver.status == "running":
-            h_before = getattr(solver, "h_abs", None)
+            h_before = solver.h_abs
             msg = solver.step()
             if solver.status == "failed":
                 raise RuntimeError(f"biped integration failed at t = {solver.t!r}: {msg}")
-            h_now = getattr(solver, "h_abs", None) or solver.step_size
-            if solver.t < t_end or h_before is None:
-                h_next = h_now
-            else:           # the last step was clipped to t_end: keep the unclipped size
-                h_next = max(h_before, h_now)
-        self.hs[_S:_U] = solver.y
-        self.hs[_T] = t_end
-        self.hs[_H] = min(h_next, self.max_step)
+            # the last step was clipped to t_end: keep the unclipped size
+            h_next = solver.h_abs if solver.t < t_end else max(h_before, solver.h_abs)
+        self.hs[H_S:H_U] = solver.y
+        self.hs[H_T] = t_end
+        self.hs[H_STEP] = min(h_next, self.max_step)
 
     def __deepcopy__(self, memo):
         twin = copy.copy(self)
         twin.hs = self.hs.copy()
-        twin._ds = np.empty(bm.NS)
-        twin._D = np.empty(bm.D_SIZE)
         return twin
 
     def snapshot(self) -> np.ndarray:
-        """Complete state (time, q, q̇, friction anchors, inputs, step size) as one array."""
+        """Complete state (time, q, q̇, friction anchors, inputs, step size, last event
+        time) as one array."""
         return self.hs.copy()
 
     def restore(self, snapshot: np.ndarray):
@@ -182,105 +337,57 @@ class BipedSimulator:
         if snapshot.shape != self.hs.shape:
             raise ParameterError(f"snapshot must have shape {self.hs.shape}, got {snapshot.shape}")
         self.hs[:] = snapshot
+        self._outputs = None
 
     # --- state --------------------------------------------------------------------------
     @property
     def t(self) -> float:
-        return float(self.hs[_T])
+        return float(self.hs[H_T])
+
+    @property
+    def last_event_time(self) -> float:
+        """Time of the last touch-down or lift-off the latest :meth:`advance` landed a step
+        on (NaN if it met none; always NaN with "scipy-DOP853")."""
+        return float(self.hs[H_EVENT])
 
     @property
     def state(self) -> np.ndarray:
-        return self.hs[_S:_U].copy()
+        return self.hs[H_S:H_U].copy()
 
     @property
     def q(self) -> np.ndarray:
-        return self.hs[_S:_S + bm.NQ].copy()
+        return self.hs[H_S:H_S + NQ].copy()
 
     @property
     def dq(self) -> np.ndarray:
-        return self.hs[_S + bm.NQ:_S + 2 * bm.NQ].copy()
+        return self.hs[H_S + NQ:H_S + 2 * NQ].copy()
 
     def derivatives(self) -> tuple[np.ndarray, np.ndarray]:
         """(ds/dt, diagnostics) at the current state and inputs."""
-        ds = np.empty(bm.NS)
-        D = np.empty(bm.D_SIZE)
-        bm.evaluate(self.hs[_S:_U].copy(), self.P, self.hs[_U:_H].copy(), ds, D)
+        ds = np.empty(NS)
+        D = np.empty(D_SIZE)
+        bm.evaluate(self.hs[H_S:H_U].copy(), self.P, self.hs[H_U:H_STEP].copy(), ds, D)
         return ds, D
 
     def mass_matrix(self) -> np.ndarray:
-        return bm.mass_matrix(self.hs[_S:_U].copy(), self.P)
+        return bm.mass_matrix(self.hs[H_S:H_U].copy(), self.P)
 
     # --- outputs ------------------------------------------------------------------------
-    def outputs(self) -> dict:
-        """Plant outputs (SI units); see docs/biped.md for each name."""
-        s = self.hs[_S:_U]
-        u = self.hs[_U:_H]
-        _, D = self.derivatives()
-        p = self.params
-        contact = [bool(D[bm.D_FN + i] > 0.0) for i in (LEFT, RIGHT)]
-        xf = [float(D[bm.D_XF + i]) for i in (LEFT, RIGHT)]
-        yf = [float(D[bm.D_YF + i]) for i in (LEFT, RIGHT)]
-        gap = [float(D[bm.D_GAP + i]) for i in (LEFT, RIGHT)]
-        y = float(s[bm.IY])
-        if y < p.y_fall:
-            phase = PHASE_FALLEN
-        elif contact[0] and contact[1]:
-            phase = PHASE_DS
-        elif contact[0] or contact[1]:
-            phase = PHASE_SS
-        else:
-            phase = PHASE_FLIGHT
-        if phase == PHASE_SS:
-            stance = LEFT if contact[0] else RIGHT
-        elif phase == PHASE_DS:
-            stance = LEFT if xf[0] <= xf[1] else RIGHT       # trailing foot
-        else:
-            stance = LEFT if yf[0] <= yf[1] else RIGHT       # the lower foot
-        leading = 1 - stance if phase == PHASE_DS else -1
-        other = 1 - stance
-        if phase == PHASE_SS:
-            ev_td, ev_lo = gap[other], gap[other]
-        elif phase == PHASE_DS:
-            ev_td, ev_lo = gap[leading], gap[stance]
-        else:
-            ev_td = ev_lo = 1.0
-        th_l, th_r = float(s[bm.ITH]), float(s[bm.ITH + 1])
-        dq = s[bm.NQ:]
-        w_hip = float(dq[bm.ITH + 1] - dq[bm.ITH])
-        tau_hip = float(D[bm.D_TAU_HIP])
-        e_kin, e_grav = float(D[bm.D_EKIN]), float(D[bm.D_EGRAV])
-        e_spring, e_contact = float(D[bm.D_ESPRING]), float(D[bm.D_ECONTACT])
-        out = {
-            "x": float(s[bm.IX]), "y": y, "vx": float(dq[bm.IX]), "vy": float(dq[bm.IY]),
-            "theta_left": th_l, "theta_right": th_r,
-            "beta_left": float(s[bm.IBE]), "beta_right": float(s[bm.IBE + 1]),
-            "dtheta_left": float(dq[bm.ITH]), "dtheta_right": float(dq[bm.ITH + 1]),
-            "dbeta_left": float(dq[bm.IBE]), "dbeta_right": float(dq[bm.IBE + 1]),
-            "hip_angle": th_r - th_l, "dhip_angle": w_hip,
-            "alpha_left": self._attack_angle(xf[0], yf[0]),
-            "alpha_right": self._attack_angle(xf[1], yf[1]),
-            "L_left": math.hypot(s[bm.IX] - xf[0], y - yf[0]),
-            "L_right": math.hypot(s[bm.IX] - xf[1], y - yf[1]),
-            "c_left": xf[0], "c_right": xf[1], "foot_y_left": yf[0], "foot_y_right": yf[1],
-            "contact_left": contact[0], "contact_right": contact[1],
-            "Fn_left": float(D[bm.D_FN]), "Fn_right": float(D[bm.D_FN + 1]),
-            "Ft_left": float(D[bm.D_FT]), "Ft_right": float(D[bm.D_FT + 1]),
-            "stick_left": bool(D[bm.D_STICK]), "stick_right": bool(D[bm.D_STICK + 1]),
-            "phase": phase, "stance_leg": stance, "leading_leg": leading,
-            "E_kin": e_kin, "E_grav": e_grav, "E_spring": e_spring, "E_contact": e_contact,
-            "E_total": e_kin + e_grav + e_spring + e_contact,
-            "hip_torque": tau_hip, "hip_power": tau_hip * w_hip,
-            "hip_current": float(D[bm.D_I_HIP]), "hip_voltage": float(D[bm.D_V_HIP]),
-            "hip_power_elec": float(D[bm.D_P_ELEC]),
-            "knee_torque_left": float(D[bm.D_TKNEE]), "knee_torque_right": float(D[bm.D_TKNEE + 1]),
-            "zeta_left": float(u[bm.U_ZETA]), "zeta_right": float(u[bm.U_ZETA + 1]),
-            "beta_eq_left": float(u[bm.U_BEQ]), "beta_eq_right": float(u[bm.U_BEQ + 1]),
-            "hip_torque_cmd": float(u[bm.U_TAU]),
-            "ev_touchdown": ev_td, "ev_liftoff": ev_lo,
-        }
-        return out
+    def output_array(self) -> np.ndarray:
+        """All outputs (SI units) in the order of :data:`OUTPUTS`, booleans as 0/1; read-only,
+        computed once per state and inputs."""
+        if self._outputs is None:
+            out = np.empty(len(OUTPUTS))
+            fill_outputs(self.hs, self.P, out)
+            out.flags.writeable = False
+            self._outputs = out
+        return self._outputs
 
-    def _attack_angle(self, xf: float, yf: float) -> float:
-        """Virtual-leg angle of attack (S-SLIP convention): angle at the foot between the
-        ground ahead (+x) and the line to the hip, atan2(y − y_F, x_F − x)."""
-        return math.atan2(self.hs[_S + bm.IY] - yf, xf - self.hs[_S + bm.IX])
+    def outputs(self) -> dict:
+        """:meth:`output_array` as a dict name -> float, bool or int; see docs/biped.md."""
+        out = dict(zip(_NAMES, self.output_array().tolist()))
+        for name in _BOOLEANS:
+            out[name] = out[name] != 0.0
+        for name in _INTEGERS:
+            out[name] = int(out[name])
+        return out

@@ -19,7 +19,9 @@ Q = Σ Jᵀ(−m J̇q̇ − m g e_y) + Q_knee + Q_hip + Σ_feet J_Fᵀ F_contact
 For a point H + a e(θ) + b e(φ): J̇q̇ = −a θ̇² e(θ) − b φ̇² e(φ).
 
 State s = (q, q̇, z_l, z_r): z_i is the stick-spring deflection of foot i (plant/contact.py).
-Inputs u = (ζ_l, ζ_r, β_eq,l, β_eq,r, τ_hip,cmd). All kernel code is numba-compatible.
+Inputs u = (ζ_l, ζ_r, β_eq,l, β_eq,r, τ_hip,cmd). ``dynamics`` is the right-hand side the
+integrator (plant/dop853.py) calls, on preallocated workspace; ``evaluate`` adds the
+energies for the outputs. All kernel code is numba-compatible.
 """
 from __future__ import annotations
 
@@ -29,7 +31,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._jit import njit
-from .contact import ContactParams, contact_gap, contact_potential, hunt_crossley, stick_spring
+from .contact import (
+    ContactParams,
+    contact_gap,
+    contact_potential,
+    hunt_crossley,
+    stick_spring,
+)
 from .dc_motor import MOTOR_SIZE, DcMotorParams, motor_output
 from .params import G_EARTH, ParameterError, check_finite, check_positive
 
@@ -45,14 +53,22 @@ U_ZETA, U_BEQ, U_TAU = 0, 2, 4
 (P_M1L, P_M1R, P_M2, P_LAM1, P_LAM2, P_C1, P_C2, P_J1L, P_J1R, P_J2, P_G,
  P_BMIN, P_BMAX, P_KSTOP, P_DSTOP, P_BKNEE, P_BHIP, P_JM,
  P_CK, P_CN, P_CALPHA, P_CMU, P_CMUV, P_CKT, P_CBT,
- P_CONTACT, P_PIN, P_MOTOR) = range(28)
+ P_YFALL, P_CONTACT, P_PIN, P_MOTOR) = range(29)
 P_SIZE = P_MOTOR + MOTOR_SIZE
 
-# diagnostics layout (kernel ``evaluate``)
+# diagnostics layout (kernels ``dynamics`` and ``evaluate``; the energies only by ``evaluate``)
 (D_FN, D_FT, D_XF, D_YF, D_VXF, D_VYF, D_GAP, D_STICK, D_TKNEE) = (0, 2, 4, 6, 8, 10, 12, 14, 16)
 (D_TAU_HIP, D_I_HIP, D_V_HIP, D_P_ELEC, D_EKIN, D_EGRAV, D_ESPRING, D_ECONTACT,
  D_ESTOP) = range(18, 27)
 D_SIZE = 27
+
+# layout of the simulator's whole state hs (plant.biped.BipedSimulator; a copy is a snapshot)
+H_T = 0                  # time
+H_S = 1                  # state s, NS entries
+H_U = H_S + NS           # inputs u, NU entries
+H_STEP = H_U + NU        # the integrator's next step size
+H_EVENT = H_STEP + 1     # time of the last contact change located by the latest advance, or NaN
+HS_SIZE = H_EVENT + 1
 
 
 def _rod_with_hip_mass(m: float, length: float, hip_fraction: float) -> tuple[float, float]:
@@ -155,7 +171,7 @@ class BipedParams:
                 self.upper_com, self.lower_com, self.J_upper_left, self.J_upper_right,
                 self.J_lower, self.g, self.beta_min, self.beta_max, self.k_stop, self.d_stop,
                 self.b_knee, self.b_hip, self.motor.reflected_inertia,
-                c.k, c.n, c.alpha, c.mu, c.mu_v, c.k_t, c.b_t,
+                c.k, c.n, c.alpha, c.mu, c.mu_v, c.k_t, c.b_t, self.y_fall,
                 1.0 if self.contact_enabled else 0.0, 1.0 if self.pin_hip else 0.0]
         return np.concatenate([np.array(head, dtype=np.float64), self.motor.array()])
 
@@ -168,72 +184,58 @@ def leg_length(beta: float, lam1: float, lam2: float) -> float:
 # numeric kernel
 # --------------------------------------------------------------------------------------
 @njit(cache=True)
-def _add_point(M, Q, dq, m, gy, i, th, ph, a, b, fx, fy):
+def _add_point(M, Q, m, g, i, a, b, ct, st, cp, sp, wt, wp, fx, fy):
     """Add a point mass m at H + a e(θ_i) + b e(φ_i) of leg i to M and Q, with an applied
-    force (fx, fy) besides gravity."""
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(ph), math.sin(ph)
-    J = np.zeros((2, NQ))
-    J[0, IX] = 1.0
-    J[1, IY] = 1.0
-    J[0, ITH + i] = a * ct + b * cp
-    J[1, ITH + i] = a * st + b * sp
-    J[0, IBE + i] = b * cp
-    J[1, IBE + i] = b * sp
-    wt = dq[ITH + i]
-    wp = dq[ITH + i] + dq[IBE + i]
+    force (fx, fy) besides gravity g; (ct, st, cp, sp) = cos/sin of θ_i, φ_i, (wt, wp) their
+    rates. Its Jacobian has four nonzero columns: x (1, 0), y (0, 1), θ_i and β_i."""
+    jtx, jty = a * ct + b * cp, a * st + b * sp
+    jbx, jby = b * cp, b * sp
     # J̇ q̇ = −a θ̇² e(θ) − b φ̇² e(φ), e(α) = (sin α, −cos α)
     ax = -a * wt * wt * st - b * wp * wp * sp
     ay = a * wt * wt * ct + b * wp * wp * cp
     gx_ = fx - m * ax
-    gy_ = fy - m * ay - m * gy
-    for r in range(NQ):
-        Q[r] += J[0, r] * gx_ + J[1, r] * gy_
-        if m != 0.0:
-            for c in range(NQ):
-                M[r, c] += m * (J[0, r] * J[0, c] + J[1, r] * J[1, c])
+    gy_ = fy - m * ay - m * g
+    th, be = ITH + i, IBE + i
+    Q[IX] += gx_
+    Q[IY] += gy_
+    Q[th] += jtx * gx_ + jty * gy_
+    Q[be] += jbx * gx_ + jby * gy_
+    if m == 0.0:
+        return
+    M[IX, IX] += m
+    M[IY, IY] += m
+    for c, jx, jy in ((th, jtx, jty), (be, jbx, jby)):
+        M[IX, c] += m * jx
+        M[c, IX] += m * jx
+        M[IY, c] += m * jy
+        M[c, IY] += m * jy
+    M[th, th] += m * (jtx * jtx + jty * jty)
+    M[th, be] += m * (jtx * jbx + jty * jby)
+    M[be, th] += m * (jtx * jbx + jty * jby)
+    M[be, be] += m * (jbx * jbx + jby * jby)
 
 
 @njit(cache=True)
-def foot_kinematics(s, P, i):
-    """(x_F, y_F, ẋ_F, ẏ_F) of foot i."""
-    th = s[ITH + i]
-    ph = th + s[IBE + i] - math.pi
-    l1, l2 = P[P_LAM1], P[P_LAM2]
-    xf = s[IX] + l1 * math.sin(th) + l2 * math.sin(ph)
-    yf = s[IY] - l1 * math.cos(th) - l2 * math.cos(ph)
+def _add_leg(M, Q, s, P, i, ct, st, cp, sp, ft, fn, g):
+    """Leg i's two bodies (COM points and rotational inertia) and the ground force (ft, fn)
+    at its foot, into M and Q; (ct, st, cp, sp) = cos/sin of θ_i and φ_i."""
     wt = s[NQ + ITH + i]
     wp = wt + s[NQ + IBE + i]
-    vxf = s[NQ + IX] + l1 * math.cos(th) * wt + l2 * math.cos(ph) * wp
-    vyf = s[NQ + IY] + l1 * math.sin(th) * wt + l2 * math.sin(ph) * wp
-    return xf, yf, vxf, vyf
+    m_upper = P[P_M1L] if i == LEFT else P[P_M1R]
+    j_upper = P[P_J1L] if i == LEFT else P[P_J1R]
+    _add_point(M, Q, m_upper, g, i, P[P_C1], 0.0, ct, st, cp, sp, wt, wp, 0.0, 0.0)
+    _add_point(M, Q, P[P_M2], g, i, P[P_LAM1], P[P_C2], ct, st, cp, sp, wt, wp, 0.0, 0.0)
+    _add_point(M, Q, 0.0, g, i, P[P_LAM1], P[P_LAM2], ct, st, cp, sp, wt, wp, ft, fn)
+    a, b = ITH + i, IBE + i
+    M[a, a] += j_upper + P[P_J2]
+    M[a, b] += P[P_J2]
+    M[b, a] += P[P_J2]
+    M[b, b] += P[P_J2]
 
 
 @njit(cache=True)
-def mass_matrix(s, P):
-    M = np.zeros((NQ, NQ))
-    Q = np.zeros(NQ)
-    _fill(s, P, M, Q, np.zeros(2), np.zeros(2), 0.0)
-    return M
-
-
-@njit(cache=True)
-def _fill(s, P, M, Q, fx, fy, gmul):
-    dq = s[NQ:2 * NQ]
-    g = P[P_G] * gmul
-    m1 = (P[P_M1L], P[P_M1R])
-    j1 = (P[P_J1L], P[P_J1R])
-    for i in range(2):
-        th = s[ITH + i]
-        ph = th + s[IBE + i] - math.pi
-        _add_point(M, Q, dq, m1[i], g, i, th, ph, P[P_C1], 0.0, 0.0, 0.0)
-        _add_point(M, Q, dq, P[P_M2], g, i, th, ph, P[P_LAM1], P[P_C2], 0.0, 0.0)
-        _add_point(M, Q, dq, 0.0, g, i, th, ph, P[P_LAM1], P[P_LAM2], fx[i], fy[i])
-        a, b = ITH + i, IBE + i
-        M[a, a] += j1[i] + P[P_J2]
-        M[a, b] += P[P_J2]
-        M[b, a] += P[P_J2]
-        M[b, b] += P[P_J2]
+def _add_rotor(M, P):
+    """The hip rotor's reflected inertia J_m on the relative coordinate θ_r − θ_l."""
     jm = P[P_JM]
     M[ITH, ITH] += jm
     M[ITH + 1, ITH + 1] += jm
@@ -242,75 +244,118 @@ def _fill(s, P, M, Q, fx, fy, gmul):
 
 
 @njit(cache=True)
-def _solve_spd(M, b):
-    """Cholesky solve of M x = b for a small SPD matrix."""
-    n = b.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        d = M[j, j]
-        for k in range(j):
-            d -= L[j, k] * L[j, k]
-        L[j, j] = math.sqrt(d)
-        for r in range(j + 1, n):
-            v = M[r, j]
-            for k in range(j):
-                v -= L[r, k] * L[j, k]
-            L[r, j] = v / L[j, j]
-    x = b.copy()
-    for r in range(n):
-        for k in range(r):
-            x[r] -= L[r, k] * x[k]
-        x[r] /= L[r, r]
-    for r in range(n - 1, -1, -1):
-        for k in range(r + 1, n):
-            x[r] -= L[k, r] * x[k]
-        x[r] /= L[r, r]
-    return x
+def _foot_point(s, P, i, ct, st, cp, sp):
+    """(x_F, y_F, ẋ_F, ẏ_F) of foot i from cos/sin of θ_i and φ_i."""
+    l1, l2 = P[P_LAM1], P[P_LAM2]
+    wt = s[NQ + ITH + i]
+    wp = wt + s[NQ + IBE + i]
+    xf = s[IX] + l1 * st + l2 * sp
+    yf = s[IY] - l1 * ct - l2 * cp
+    vxf = s[NQ + IX] + l1 * ct * wt + l2 * cp * wp
+    vyf = s[NQ + IY] + l1 * st * wt + l2 * sp * wp
+    return xf, yf, vxf, vyf
 
 
 @njit(cache=True)
-def evaluate(s, P, u, ds, D):
-    """Fill ds = ds/dt and the diagnostics D (forces, torques, power, energies)."""
+def foot_kinematics(s, P, i):
+    """(x_F, y_F, ẋ_F, ẏ_F) of foot i."""
+    th = s[ITH + i]
+    ph = th + s[IBE + i] - math.pi
+    return _foot_point(s, P, i, math.cos(th), math.sin(th), math.cos(ph), math.sin(ph))
+
+
+@njit(cache=True)
+def contact_gaps(s, P, g):
+    """g[i] = contact function of foot i (plant.contact.contact_gap, < 0 exactly when F_n > 0)."""
+    for i in range(2):
+        _, yf, _, vyf = foot_kinematics(s, P, i)
+        g[i] = contact_gap(-yf, -vyf, P[P_CALPHA])
+
+
+@njit(cache=True)
+def mass_matrix(s, P):
+    M = np.zeros((NQ, NQ))
+    Q = np.zeros(NQ)
+    for i in range(2):
+        th = s[ITH + i]
+        ph = th + s[IBE + i] - math.pi
+        _add_leg(M, Q, s, P, i, math.cos(th), math.sin(th), math.cos(ph), math.sin(ph),
+                 0.0, 0.0, 0.0)
+    _add_rotor(M, P)
+    return M
+
+
+@njit(cache=True)
+def _cholesky_solve(M, b, x):
+    """x = M⁻¹ b for a small SPD matrix M, by Cholesky; the factor L replaces M's lower
+    triangle (the upper one is left as it was)."""
+    n = b.shape[0]
+    for j in range(n):
+        d = M[j, j]
+        for k in range(j):
+            d -= M[j, k] * M[j, k]
+        M[j, j] = math.sqrt(d)
+        for r in range(j + 1, n):
+            v = M[r, j]
+            for k in range(j):
+                v -= M[r, k] * M[j, k]
+            M[r, j] = v / M[j, j]
+    for r in range(n):
+        v = b[r]
+        for k in range(r):
+            v -= M[r, k] * x[k]
+        x[r] = v / M[r, r]
+    for r in range(n - 1, -1, -1):
+        v = x[r]
+        for k in range(r + 1, n):
+            v -= M[k, r] * x[k]
+        x[r] = v / M[r, r]
+
+
+@njit(cache=True)
+def dynamics(s, P, u, ds, D, M, Q):
+    """Fill ds = ds/dt and the forces, torques and powers of the diagnostics D (not the
+    energies). M (6×6) and Q (6) are workspace; M is left holding the Cholesky factor of the
+    mass matrix in its lower triangle."""
     dq = s[NQ:2 * NQ]
-    fx = np.zeros(2)
-    fy = np.zeros(2)
+    for r in range(NQ):
+        Q[r] = 0.0
+        for c in range(NQ):
+            M[r, c] = 0.0
     contact = P[P_CONTACT] != 0.0
     for i in range(2):
-        xf, yf, vxf, vyf = foot_kinematics(s, P, i)
+        th = s[ITH + i]
+        ph = th + s[IBE + i] - math.pi
+        ct, st, cp, sp = math.cos(th), math.sin(th), math.cos(ph), math.sin(ph)
+        xf, yf, vxf, vyf = _foot_point(s, P, i, ct, st, cp, sp)
         D[D_XF + i], D[D_YF + i], D[D_VXF + i], D[D_VYF + i] = xf, yf, vxf, vyf
         fn = 0.0
         if contact:
             fn = hunt_crossley(-yf, -vyf, P[P_CK], P[P_CN], P[P_CALPHA])
             ft, dz, stick = stick_spring(s[IZ + i], vxf, fn, P[P_CMU], P[P_CMUV], P[P_CKT],
                                          P[P_CBT])
+            D[D_GAP + i] = contact_gap(-yf, -vyf, P[P_CALPHA])
         else:
             ft, dz, stick = 0.0, -P[P_CKT] * s[IZ + i] / P[P_CBT], False
-        fx[i], fy[i] = ft, fn
+            D[D_GAP + i] = yf
         D[D_FN + i], D[D_FT + i] = fn, ft
-        D[D_GAP + i] = contact_gap(-yf, -vyf, P[P_CALPHA]) if contact else yf
         D[D_STICK + i] = 1.0 if (stick and fn > 0.0) else 0.0
         ds[IZ + i] = dz
-    M = np.zeros((NQ, NQ))
-    Q = np.zeros(NQ)
-    _fill(s, P, M, Q, fx, fy, 1.0)
+        _add_leg(M, Q, s, P, i, ct, st, cp, sp, ft, fn, P[P_G])
+    _add_rotor(M, P)
     # knees: spring to the actuator's equilibrium, hard stops, viscous friction
-    e_spring = 0.0
-    e_stop = 0.0
     for i in range(2):
         b = s[IBE + i]
         db = dq[IBE + i]
         tau = u[U_ZETA + i] * (u[U_BEQ + i] - b) - P[P_BKNEE] * db
-        e_spring += 0.5 * u[U_ZETA + i] * (u[U_BEQ + i] - b) ** 2
         p = P[P_BMIN] - b
         if p > 0.0:
             t = P[P_KSTOP] * p * (1.0 - P[P_DSTOP] * db)
             tau += t if t > 0.0 else 0.0
-            e_stop += 0.5 * P[P_KSTOP] * p * p
         p = b - P[P_BMAX]
         if p > 0.0:
             t = P[P_KSTOP] * p * (1.0 + P[P_DSTOP] * db)
             tau -= t if t > 0.0 else 0.0
-            e_stop += 0.5 * P[P_KSTOP] * p * p
         Q[IBE + i] += tau
         D[D_TKNEE + i] = tau
     # hip: motor torque on the relative angle θ_r − θ_l, plus viscous friction
@@ -327,45 +372,50 @@ def evaluate(s, P, u, ds, D):
                 M[c, k] = 0.0
             M[k, k] = 1.0
             Q[k] = 0.0
-    ddq = _solve_spd(M, Q)
     for k in range(NQ):
         ds[k] = dq[k]
-        ds[NQ + k] = ddq[k]
-    # energies (M here is the reduced one when pinned; dq_x = dq_y = 0 then)
+    _cholesky_solve(M, Q, ds[NQ:2 * NQ])      # M q̈ = Q
+
+
+@njit(cache=True)
+def evaluate(s, P, u, ds, D):
+    """Fill ds = ds/dt and the diagnostics D (forces, torques, power, energies)."""
+    M = np.empty((NQ, NQ))
+    dynamics(s, P, u, ds, D, M, np.empty(NQ))
+    # E_kin = ½ q̇ᵀ M q̇ = ½ |Lᵀ q̇|² (pinned: the reduced M, and ẋ = ẏ = 0)
     ek = 0.0
-    for r in range(NQ):
-        for c in range(NQ):
-            if P[P_PIN] != 0.0 and (r < 2 or c < 2):
-                continue
-            ek += 0.5 * dq[r] * M[r, c] * dq[c]
+    for j in range(NQ):
+        v = 0.0
+        for r in range(j, NQ):
+            v += M[r, j] * s[NQ + r]
+        ek += 0.5 * v * v
     D[D_EKIN] = ek
     D[D_EGRAV] = gravitational_energy(s, P)
+    e_spring = 0.0
+    e_stop = 0.0
+    for i in range(2):
+        b = s[IBE + i]
+        e_spring += 0.5 * u[U_ZETA + i] * (u[U_BEQ + i] - b) ** 2
+        for p in (P[P_BMIN] - b, b - P[P_BMAX]):
+            if p > 0.0:
+                e_stop += 0.5 * P[P_KSTOP] * p * p
     D[D_ESPRING] = e_spring + e_stop
     D[D_ESTOP] = e_stop
-    ec = 0.0
-    if contact:
+    e_contact = 0.0
+    if P[P_CONTACT] != 0.0:
         for i in range(2):
-            ec += contact_potential(-D[D_YF + i], P[P_CK], P[P_CN])
-            ec += 0.5 * P[P_CKT] * s[IZ + i] ** 2
-    D[D_ECONTACT] = ec
+            e_contact += contact_potential(-D[D_YF + i], P[P_CK], P[P_CN])
+            e_contact += 0.5 * P[P_CKT] * s[IZ + i] ** 2
+    D[D_ECONTACT] = e_contact
 
 
 @njit(cache=True)
 def gravitational_energy(s, P):
     e = 0.0
-    m1 = (P[P_M1L], P[P_M1R])
     for i in range(2):
         th = s[ITH + i]
         ph = th + s[IBE + i] - math.pi
-        y1 = s[IY] - P[P_C1] * math.cos(th)
-        y2 = s[IY] - P[P_LAM1] * math.cos(th) - P[P_C2] * math.cos(ph)
-        e += m1[i] * y1 + P[P_M2] * y2
+        m_upper = P[P_M1L] if i == LEFT else P[P_M1R]
+        e += m_upper * (s[IY] - P[P_C1] * math.cos(th))
+        e += P[P_M2] * (s[IY] - P[P_LAM1] * math.cos(th) - P[P_C2] * math.cos(ph))
     return e * P[P_G]
-
-
-@njit(cache=True)
-def rhs(s, P, u):
-    ds = np.empty(NS)
-    D = np.empty(D_SIZE)
-    evaluate(s, P, u, ds, D)
-    return ds

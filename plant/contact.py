@@ -32,6 +32,8 @@ import numpy as np
 from ._jit import njit
 from .params import ParameterError, check_finite, check_positive
 
+GAP_RATE_LENGTH = 0.01   # m, see contact_gap
+
 
 @dataclass(frozen=True)
 class ContactParams:
@@ -77,14 +79,17 @@ def hunt_crossley(delta, ddelta, k, n, alpha):
 
 @njit(cache=True)
 def contact_gap(delta, ddelta, alpha):
-    """Signed contact function, < 0 exactly when F_n > 0, continuous, 0 at the boundary.
+    """Signed contact function g, < 0 exactly when F_n > 0, 0 on the boundary of contact.
 
-    −δ (the foot height) out of the ground; −δ (1 + 3/2 α δ̇) in it (its sign is that of
-    −F_n). Used as the touch-down / lift-off event indicator.
+    F_n > 0 needs both δ > 0 and 1 + 3/2 α δ̇ > 0, so g = max(−δ, −ℓ (1 + 3/2 α δ̇)): the
+    foot height, or the Hunt–Crossley damping factor scaled by ℓ = ``GAP_RATE_LENGTH`` to a
+    length. A foot meets the ground and (when it is lifted slowly) leaves it through a zero of
+    its height; pulled off fast it leaves where the damping factor reaches 0 while still in
+    the ground. Either way the other argument is negative there, so g follows one smooth
+    function of time through its zero (a root finder converges fast on it). ℓ sets only where
+    g switches between its arguments, at 1 + 3/2 α δ̇ = δ/ℓ inside the contact.
     """
-    if delta <= 0.0:
-        return -delta
-    return -delta * (1.0 + 1.5 * alpha * ddelta)
+    return max(-delta, -GAP_RATE_LENGTH * (1.0 + 1.5 * alpha * ddelta))
 
 
 @njit(cache=True)

@@ -1,18 +1,23 @@
 """Four-link biped plant (plant/biped.py): energy, normal modes, standing, step independence,
-snapshots, parameter checks. Every check compares with something computed independently."""
+snapshots, parameter checks, the compiled integrator against scipy's, located contact changes
+and event indicators. Every check compares with something computed independently."""
 import copy
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from plant.biped import BipedSimulator, standing_state
-from plant.biped_model import BipedParams
+from orchestration.events import Bracket, Watch
+from plant import biped_model as bm
+from plant.biped import OUTPUTS, BipedSimulator, standing_state
+from plant.biped_model import BipedParams, leg_length
 from plant.contact import ContactParams
 from plant.dc_motor import DcMotorParams
 from plant.params import ParameterError
 
 ZETA0 = 196.6
+BETA_RETRACTED = math.radians(110.0)
 
 
 def hip_pd(sim, theta_ref, kp=200.0, kd=10.0):
@@ -36,6 +41,59 @@ def run_drop(t_end, h=1e-3, sub=1, params=None):
         for j in range(sub):
             sim.advance(k * h + (j + 1) * h / sub)
     return sim, min_foot_y
+
+
+def walking_start(p, vx=0.9):
+    """Left stance with its virtual leg vertical and loaded, moving forward at vx; the right
+    leg 0.45 rad behind with its knee retracted, swinging forward at 2 rad/s."""
+    s = np.zeros(bm.NS)
+    beta = p.beta0 - 0.02
+    L = leg_length(beta, p.lam1, p.lam2)
+    gamma = math.acos((p.lam1 ** 2 + L ** 2 - p.lam2 ** 2) / (2 * p.lam1 * L))
+    s[bm.IY] = L - (0.9 * p.m_total * p.g / p.contact.k) ** (1 / p.contact.n)
+    s[bm.ITH:bm.ITH + 2] = gamma, gamma - 0.45
+    s[bm.IBE:bm.IBE + 2] = beta, BETA_RETRACTED
+    s[bm.NQ + bm.IX] = vx
+    s[bm.NQ + bm.ITH:bm.NQ + bm.ITH + 2] = -vx / L, -vx / L + 2.0
+    return s
+
+
+def swing_right(sim):
+    """Sampled walking-like control: a hip PD swings the right leg to 0.45 rad ahead, its
+    knee equilibrium extends from 110° to β0 as the hip angle goes from 0.1 to 0.35 rad.
+    From walking_start(vx=0.9) the right foot lands at ≈ 0.2 s, the left lifts off 10 ms
+    later, and the robot steps about (scuffs, re-landings) for a second without falling."""
+    p = sim.params
+    o = sim.outputs()
+    sim.set_hip_torque(-100.0 * (o["hip_angle"] - 0.45) - 5.0 * o["dhip_angle"])
+    w = min(1.0, max(0.0, (o["hip_angle"] - 0.1) / 0.25))
+    sim.set_knee(ZETA0, ZETA0, p.beta0, BETA_RETRACTED + w * (p.beta0 - BETA_RETRACTED))
+    return o
+
+
+def run_walking_like(t_end, **options):
+    """(simulator, q at every 1 ms sample, outputs at every sample) of the walking-like run."""
+    p = BipedParams()
+    sim = BipedSimulator(p, walking_start(p), **options)
+    qs, outs = [], []
+    for k in range(int(round(t_end / 1e-3))):
+        outs.append(swing_right(sim))
+        sim.advance((k + 1) * 1e-3)
+        qs.append(sim.q)
+    return sim, np.array(qs), outs
+
+
+def run_drop_q(t_end, **options):
+    """q at every 1 ms sample of the drop test (hip PD on)."""
+    p = BipedParams()
+    s = standing_state(p, 0.3, 0.02)
+    sim = BipedSimulator(p, s, zeta=(ZETA0, ZETA0), **options)
+    qs = []
+    for k in range(int(round(t_end / 1e-3))):
+        hip_pd(sim, s[3] - s[2])
+        sim.advance((k + 1) * 1e-3)
+        qs.append(sim.q)
+    return np.array(qs)
 
 
 def test_energy_conserved_without_contact():
@@ -166,9 +224,9 @@ def test_snapshot_restore_bit_identical():
     sim.restore(snap)
     sim.advance(0.12)
     twin.advance(0.12)
-    assert np.array_equal(sim.snapshot(), first)
-    assert np.array_equal(twin.snapshot(), first)
-    assert sim.outputs() == twin.outputs()
+    assert np.array_equal(sim.snapshot(), first, equal_nan=True)
+    assert np.array_equal(twin.snapshot(), first, equal_nan=True)
+    assert np.array_equal(sim.output_array(), twin.output_array(), equal_nan=True)
 
 
 def test_motor_limits():
@@ -193,7 +251,8 @@ def test_motor_limits():
     (lambda: ContactParams(mu=-0.1), ("contact.mu", ">= 0")),
     (lambda: DcMotorParams(efficiency=1.5), ("motor.efficiency", "(0, 1]")),
     (lambda: BipedSimulator.standing(BipedParams(), rtol=0.0), ("rtol", "> 0")),
-    (lambda: BipedSimulator.standing(BipedParams(), method="Euler"), ("method", "DOP853")),
+    (lambda: BipedSimulator.standing(BipedParams(), method="Euler"),
+     ("method", "'DOP853', 'scipy-DOP853'")),
     (lambda: standing_state(BipedParams(), feet_apart=3.0), ("feet_apart", "[0,")),
     (lambda: BipedSimulator.standing().set_knee(-1.0, ZETA0, 2.8, 2.8),
      ("zeta_left", "[0, 1196.6]")),
@@ -209,20 +268,166 @@ def test_bad_parameters_raise(make, words):
 def test_outputs_contract():
     sim = BipedSimulator.standing(drop=0.05)
     o = sim.outputs()
-    for key in ("x", "y", "vx", "vy", "theta_left", "theta_right", "beta_left", "beta_right",
-                "dtheta_left", "dtheta_right", "dbeta_left", "dbeta_right", "hip_angle",
-                "c_left", "c_right", "foot_y_left", "foot_y_right", "contact_left",
-                "contact_right", "Fn_left", "Fn_right", "Ft_left", "Ft_right", "phase",
-                "stance_leg", "leading_leg", "E_kin", "E_grav", "E_spring", "E_total",
-                "hip_torque", "hip_power", "knee_torque_left", "knee_torque_right",
-                "ev_touchdown", "ev_liftoff"):
-        assert key in o
-    assert o["phase"] == 3 and o["ev_touchdown"] == 1.0
+    assert list(o) == [name for name, _ in OUTPUTS]
+    for name, kind in OUTPUTS:
+        assert type(o[name]) is {"real": float, "integer": int, "boolean": bool}[kind], name
+    assert o["phase"] == 3 and math.isnan(o["event_time"])
     assert o["foot_y_left"] == pytest.approx(0.05) and o["c_right"] == pytest.approx(0.15)
-    # a foot 'touches' exactly where its gap indicator crosses zero
+    # in flight the indicator is the higher foot's height
+    assert o["ev_touchdown"] == o["ev_liftoff"] == max(o["foot_y_left"], o["foot_y_right"])
     sim = BipedSimulator.standing()
     sim.set_knee(ZETA0, ZETA0, sim.params.beta0, sim.params.beta0)
     sim.advance(0.02)
     o = sim.outputs()
     assert o["phase"] == 2 and o["leading_leg"] == 1 and o["stance_leg"] == 0
     assert o["ev_touchdown"] < 0 and o["ev_liftoff"] < 0
+
+
+def test_output_array_is_the_dict_and_cached():
+    sim, _, _ = run_walking_like(0.05)
+    values = sim.output_array()
+    assert values is sim.output_array() and not values.flags.writeable
+    assert np.array_equal(values, [float(v) for v in sim.outputs().values()], equal_nan=True)
+    _, D = sim.derivatives()
+    o = sim.outputs()
+    assert (o["Fn_left"], o["Fn_right"], o["hip_torque"]) == (D[bm.D_FN], D[bm.D_FN + 1],
+                                                             D[bm.D_TAU_HIP])
+    sim.set_hip_torque(3.0)
+    assert sim.output_array() is not values and sim.outputs()["hip_torque_cmd"] == 3.0
+
+
+def test_power_balance_through_impacts():
+    """Drop with hip PD, 0.1 ms calls: the change of E_kin + E_grav + E_spring equals the
+    work of the hip motor, the ground forces on the feet (F_t ẋ_F + F_n ẏ_F) and the knee
+    and hip friction, integrated by Simpson's rule over each call (inputs held in it)."""
+    p = BipedParams()
+    s = standing_state(p, 0.3, 0.02)
+    sim = BipedSimulator(p, s, zeta=(ZETA0, ZETA0))
+
+    def power_and_energy():
+        o = sim.outputs()
+        _, D = sim.derivatives()
+        ground = sum(o[f"Ft_{side}"] * D[bm.D_VXF + i] + o[f"Fn_{side}"] * D[bm.D_VYF + i]
+                     for i, side in enumerate(("left", "right")))
+        friction = (p.b_hip * o["dhip_angle"] ** 2
+                    + p.b_knee * (o["dbeta_left"] ** 2 + o["dbeta_right"] ** 2))
+        return o["hip_power"] + ground - friction, o["E_kin"] + o["E_grav"] + o["E_spring"]
+
+    h = 1e-4
+    work, (_, e_start) = 0.0, power_and_energy()
+    for k in range(3000):
+        hip_pd(sim, s[3] - s[2])
+        p_start, _ = power_and_energy()
+        sim.advance((k + 0.5) * h)
+        p_mid, _ = power_and_energy()
+        sim.advance((k + 1) * h)
+        p_end, e_end = power_and_energy()
+        work += h / 6 * (p_start + 4 * p_mid + p_end)
+    assert sim.outputs()["phase"] == 2 and e_end - e_start < -1.0     # landed, lost energy
+    assert abs(e_end - e_start - work) < 1e-5, (e_end - e_start, work)    # measured 2.2e-6 J
+
+
+def test_integrator_converges_and_matches_scipy_dop853():
+    """The compiled DOP853 against scipy's DOP853 on the same problem (drop with impact,
+    0.5 s; the walking-like run with touch-downs and lift-offs, 1 s; 1 ms calls with sampled
+    feedback): both converge to a rtol = 1e-12 reference, the compiled one (steps landing on
+    the contact changes) at least as well; they agree to the tolerance level."""
+    for run in (lambda **o: run_drop_q(0.5, **o), lambda **o: run_walking_like(1.0, **o)[1]):
+        ref = run(rtol=1e-12, atol=1e-13)
+        errors = []
+        for rtol, atol in ((1e-6, 1e-8), (1e-8, 1e-9), (1e-10, 1e-11)):
+            compiled = run(rtol=rtol, atol=atol)
+            errors.append(np.max(np.abs(compiled - ref)))
+            if rtol == 1e-8:
+                scipy = run(rtol=rtol, atol=atol, method="scipy-DOP853")
+                assert np.max(np.abs(compiled - scipy)) < 2e-8        # measured 0.8e-9, 5.8e-9
+                assert errors[-1] <= 1.1 * np.max(np.abs(scipy - ref))
+        assert errors[0] > errors[1] > errors[2] and errors[2] < 1e-9, errors
+
+
+EVENTS = [SimpleNamespace(instance="plant", variable="ev_touchdown", direction=-1, kind="real"),
+          SimpleNamespace(instance="plant", variable="ev_liftoff", direction=1, kind="real")]
+
+
+def locate_by_rollback(sim, t, end, watches, tol=1e-9):
+    """The master's event location on one plant: Illinois/bisection (orchestration.events.
+    Bracket) on trial advance() calls restarted from a snapshot at t. Returns (fired watch
+    names, located time, trials); the plant is left at the located time."""
+    snap = sim.snapshot()
+    before = [sim.outputs()[w.variable] for w in watches]
+    sim.advance(end)
+    bracket = Bracket(t, end, before, [sim.outputs()[w.variable] for w in watches], watches, tol)
+    trials = 0
+    at_right_end = True
+    while bracket.b - bracket.a >= tol:
+        trial = bracket.next_trial()
+        sim.restore(snap)
+        sim.advance(trial)
+        trials += 1
+        at_right_end = bracket.update(trial, [sim.outputs()[w.variable] for w in watches])
+    if not at_right_end:
+        sim.restore(snap)
+        sim.advance(bracket.b)
+    return [e.indicator for e in bracket.events(trials, trials)], bracket.b, trials
+
+
+def test_touchdown_and_liftoff_located_in_few_trials():
+    """On the walking-like run, the master's rollback location of the first touch-down and
+    the lift-off after it: a handful of trial steps, the time equal to the plant's own
+    ``last_event_time`` (where it landed a step on the contact change), the phase as declared.
+    The indicators are smooth through their crossings, so each Illinois trial gains one to
+    two digits (before, with kinks at the crossings: 46 and 16 trials); the Bracket bisects
+    after every two trials that do not halve it, which costs a few trials on a curved
+    indicator (measured 8 and 5 here; 3 to 7 on the passive walk)."""
+    p = BipedParams()
+    sim = BipedSimulator(p, walking_start(p))
+    watches = [Watch(spec) for spec in EVENTS]
+    located = []
+    k = 0
+    while len(located) < 2:
+        swing_right(sim)
+        t, end = k * 1e-3, (k + 1) * 1e-3
+        snap = sim.snapshot()
+        before = [sim.outputs()[w.variable] for w in watches]
+        sim.advance(end)
+        after = [sim.outputs()[w.variable] for w in watches]
+        if any(w.fired(b, a) for w, b, a in zip(watches, before, after)):
+            sim.restore(snap)
+            fired, te, trials = locate_by_rollback(sim, t, end, watches)
+            located.append((fired, te, trials, sim.last_event_time, sim.outputs()["phase"]))
+            sim.advance(end)
+        else:
+            assert math.isnan(sim.last_event_time)
+        k += 1
+    (td, t_td, n_td, e_td, phase_td), (lo, t_lo, n_lo, e_lo, phase_lo) = located
+    assert td == ["ev_touchdown"] and phase_td == 2 and 0.19 < t_td < 0.21
+    assert lo == ["ev_liftoff"] and phase_lo == 1 and t_td < t_lo < t_td + 0.02
+    assert n_td <= 8 and n_lo <= 8, (n_td, n_lo)
+    assert t_td - 1e-9 <= e_td <= t_td and t_lo - 1e-9 <= e_lo <= t_lo
+
+
+def test_indicators_negative_exactly_in_double_support():
+    """ev_touchdown = ev_liftoff is < 0 exactly in phase 2, so it can fall through 0 only at
+    a touch-down that starts double support and rise only at a lift-off that ends it."""
+    _, _, outs = run_walking_like(1.0)
+    phases = [o["phase"] for o in outs]
+    assert phases.count(2) > 10 and phases.count(1) > 500 and 4 not in phases
+    for o in outs:
+        assert o["ev_touchdown"] == o["ev_liftoff"]
+        assert (o["ev_touchdown"] < 0.0) == (o["phase"] == 2)
+
+
+def test_last_event_time_is_part_of_the_state():
+    p = BipedParams()
+    sim = BipedSimulator(p, standing_state(p, 0.3, 0.02))
+    sim.advance(0.06)
+    assert math.isnan(sim.last_event_time)
+    snap = sim.snapshot()
+    sim.advance(0.07)                                   # a 2 cm fall lands after 64 ms
+    t_land = sim.last_event_time
+    assert 0.06 < t_land < 0.07 and sim.outputs()["event_time"] == t_land
+    sim.advance(0.0705)
+    assert math.isnan(sim.last_event_time) or sim.last_event_time > 0.07
+    sim.restore(snap)
+    sim.advance(0.07)
+    assert sim.last_event_time == t_land
