@@ -137,39 +137,75 @@ class ComponentSlave(Fmi2Slave):
             self.log(self.component.stop_message or "the model stopped", Fmi2Status.warning)
         return running
 
+    # try/except in each accessor, not a shared wrapper: these run at every step
     def get_real(self, vrs):
-        return self._guarded("getReal", self.component.get, vrs, REAL)
+        try:
+            return self.component.get(vrs, REAL)
+        except Exception as error:
+            self._log_failure("getReal", error)
+            raise
 
     def get_integer(self, vrs):
-        return self._guarded("getInteger", self.component.get, vrs, INTEGER)
+        try:
+            return self.component.get(vrs, INTEGER)
+        except Exception as error:
+            self._log_failure("getInteger", error)
+            raise
 
     def get_boolean(self, vrs):
-        return self._guarded("getBoolean", self.component.get, vrs, BOOLEAN)
+        try:
+            return self.component.get(vrs, BOOLEAN)
+        except Exception as error:
+            self._log_failure("getBoolean", error)
+            raise
 
     def get_string(self, vrs):
-        return self._guarded("getString", self.component.get, vrs, STRING)
+        try:
+            return self.component.get(vrs, STRING)
+        except Exception as error:
+            self._log_failure("getString", error)
+            raise
 
     def set_real(self, vrs, values):
-        self._guarded("setReal", self.component.set, vrs, values, REAL)
+        try:
+            self.component.set(vrs, values, REAL)
+        except Exception as error:
+            self._log_failure("setReal", error)
+            raise
 
     def set_integer(self, vrs, values):
-        self._guarded("setInteger", self.component.set, vrs, values, INTEGER)
+        try:
+            self.component.set(vrs, values, INTEGER)
+        except Exception as error:
+            self._log_failure("setInteger", error)
+            raise
 
     def set_boolean(self, vrs, values):
-        self._guarded("setBoolean", self.component.set, vrs, values, BOOLEAN)
+        try:
+            self.component.set(vrs, values, BOOLEAN)
+        except Exception as error:
+            self._log_failure("setBoolean", error)
+            raise
 
     def set_string(self, vrs, values):
-        self._guarded("setString", self.component.set, vrs, values, STRING)
+        try:
+            self.component.set(vrs, values, STRING)
+        except Exception as error:
+            self._log_failure("setString", error)
+            raise
 
     def _guarded(self, fmi_function: str, function, *args):
-        """Call ``function``; on an exception log its message (status fatal) and re-raise:
-        pythonfmu reports the exception only as fmi2Fatal with "unknown error"."""
+        """Call ``function``; on an exception log its message and re-raise."""
         try:
             return function(*args)
         except Exception as error:
-            self.log(f"{fmi_function} failed: {type(error).__name__}: {error}",
-                     Fmi2Status.fatal)
+            self._log_failure(fmi_function, error)
             raise
+
+    def _log_failure(self, fmi_function: str, error: Exception) -> None:
+        """pythonfmu reports an exception only as fmi2Fatal with "unknown error": log its
+        message where the C layer still flushes it."""
+        self.log(f"{fmi_function} failed: {type(error).__name__}: {error}", Fmi2Status.fatal)
 
     # ------------------------------------------------------------------ FMU state
     def _get_fmu_state(self):

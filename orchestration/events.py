@@ -49,7 +49,10 @@ class Bracket:
     bracket in two trials when the hint is right. Then trial points come from Illinois
     (regula falsi that halves the stale end's value when the same end is kept twice) on
     the earliest Real indicator, from bisection for discrete outputs, and from bisection
-    when two Illinois steps fail to halve the bracket.
+    when three Illinois steps fail to halve the bracket. Regula falsi converges from one
+    side; once its last move there was below tol/2, the next trial closes the bracket at
+    tol/2 beyond that end. After two misses (a closing trial that did not close, or three
+    steps that did not halve: a multiple root, a kink), bisection only.
     """
 
     def __init__(self, a, b, before, after, watches, tol, hints=()):
@@ -57,6 +60,9 @@ class Bracket:
         self.left, self.right = before, after
         self._width_mark, self._streak, self._bisect_next = b - a, 0, False
         self._last_side = None
+        self._last_move = math.inf
+        self._closing = False
+        self._misses = 0
         self._choose_target()
         inside = sorted(h for h in hints if math.isfinite(h) and a < h <= b)
         self._hint_trials = ([t for t in (inside[0] - 0.25 * tol, inside[0] + 0.25 * tol)
@@ -85,6 +91,9 @@ class Bracket:
             return 0.5 * (a + b)
         trial = b - self._fb * (b - a) / (self._fb - self._fa)
         margin = min(0.5 * self.tol, 0.25 * (b - a))
+        self._closing = self._last_move < 0.5 * self.tol
+        if self._closing:           # converged on one side: close the bracket
+            trial = a + margin if self._last_side == "a" else b - margin
         return min(max(trial, a + margin), b - margin)
 
     def update(self, trial: float, values) -> bool:
@@ -92,12 +101,16 @@ class Bracket:
         was_bisection = self.target is None or self._bisect_next
         fired = bool(self.fired_at(values))
         hint_trial = bool(self._hint_trials) and trial == self._hint_trials[0]
+        closing_missed = self._closing and not was_bisection and (
+            fired == (self._last_side == "b"))
         if hint_trial:
             self._hint_trials = [] if fired else self._hint_trials[1:]
             was_bisection = True
         if fired:
+            self._last_move = self.b - trial
             self.b, self.right = trial, values
         else:
+            self._last_move = trial - self.a
             self.a, self.left = trial, values
         if self.target is not None and fired and not self.watches[self.target].fired(
                 self.before[self.target], values[self.target]):
@@ -107,6 +120,12 @@ class Bracket:
             if hint_trial:
                 self._last_side = None
         self._update_fallback(was_bisection)
+        if closing_missed:          # the root is not where regula falsi crept: bisect, and
+            self._misses += 1       # for good once that happened twice (a multiple root)
+            self._bisect_next = True
+        if self._misses >= 2:
+            self._bisect_next = True
+        self._closing = False
         return fired
 
     def _illinois_update(self, side: str, value: float) -> None:
@@ -126,8 +145,9 @@ class Bracket:
             self._width_mark, self._streak, self._bisect_next = width, 0, False
             return
         self._streak += 1
-        if self._streak == 2:
+        if self._streak == 3:
             self._bisect_next = width > 0.5 * self._width_mark
+            self._misses += self._bisect_next
             self._width_mark, self._streak = width, 0
 
     def events(self, iterations: int, rollbacks: int) -> list[EventRecord]:

@@ -204,6 +204,7 @@ class FmiInstance:
                 sources = [(source, index) for _, source, index in group]
                 self._input_groups.append((self._raw[setter], setter, vrs, len(group),
                                            (element * len(group))(), sources))
+        self._pulled = [None] * len(self._input_groups)
 
     @property
     def has_inputs(self) -> bool:
@@ -250,11 +251,15 @@ class FmiInstance:
                     values[position] = value
         return values
 
-    def pull_inputs(self) -> None:
-        """Set every connected input from its source's last read outputs."""
-        for function, name, vrs, count, buffer, sources in self._input_groups:
-            buffer[:] = [source.values[index] for source, index in sources]
-            self._status(name, function(self.handle, vrs, count, buffer))
+    def pull_inputs(self, again: bool = True) -> None:
+        """Set every connected input from its source's last read outputs; with
+        ``again=False`` skip the groups whose values were set last time already."""
+        for k, (function, name, vrs, count, buffer, sources) in enumerate(self._input_groups):
+            values = [source.values[index] for source, index in sources]
+            if again or values != self._pulled[k]:
+                buffer[:] = values
+                self._status(name, function(self.handle, vrs, count, buffer))
+                self._pulled[k] = values
 
     def step(self, time: float, step_size: float) -> None:
         """fmi2DoStep; fmi2Discard with Terminated becomes :class:`Terminated`."""
@@ -273,10 +278,11 @@ class FmiInstance:
     def get_state(self):
         state = fmi2FMUstate()
         self._status("fmi2GetFMUstate", self._raw["fmi2GetFMUstate"](self.handle, byref(state)))
-        return state, self.values
+        return state, self.values, list(self._pulled)
 
     def set_state(self, snapshot) -> None:
-        state, self.values = snapshot
+        state, self.values, pulled = snapshot
+        self._pulled[:] = pulled
         self._status("fmi2SetFMUstate", self._raw["fmi2SetFMUstate"](self.handle, state))
 
     def free_state(self, snapshot) -> None:

@@ -100,6 +100,7 @@ class LocalInstance:
             group = [link for link in links if self._variables[link[0]][1].type == fmi_type]
             self._input_groups.append((tuple(self._variables[n][0] for n, _, _ in group),
                                        fmi_type, [(source, i) for _, source, i in group]))
+        self._pulled = [None] * len(self._input_groups)
 
     @property
     def has_inputs(self) -> bool:
@@ -139,11 +140,14 @@ class LocalInstance:
             raise self._failure("get", error) from error
         return values
 
-    def pull_inputs(self) -> None:
+    def pull_inputs(self, again: bool = True) -> None:
         set_values = self.component.set
         try:
-            for indices, fmi_type, sources in self._input_groups:
-                set_values(indices, [source.values[i] for source, i in sources], fmi_type)
+            for k, (indices, fmi_type, sources) in enumerate(self._input_groups):
+                values = [source.values[i] for source, i in sources]
+                if again or values != self._pulled[k]:
+                    set_values(indices, values, fmi_type)
+                    self._pulled[k] = values
         except Exception as error:
             raise self._failure("set", error) from error
 
@@ -154,10 +158,11 @@ class LocalInstance:
             raise Terminated(f"{self.name} terminated the simulation: {message}")
 
     def get_state(self):
-        return self.component.get_state(), self.values
+        return self.component.get_state(), self.values, list(self._pulled)
 
     def set_state(self, snapshot) -> None:
-        state, self.values = snapshot
+        state, self.values, pulled = snapshot
+        self._pulled[:] = pulled
         self._call("set_state", self.component.set_state, state)
 
     def free_state(self, snapshot) -> None:

@@ -271,7 +271,7 @@ class _Master:
         self.time = time
         for instance in self.step_order:
             self.active = instance
-            instance.pull_inputs()
+            instance.pull_inputs(again=False)   # the exchange at this point set most of them
             instance.step(time, step_size)
             instance.read_outputs()
         self._exchange()
@@ -292,7 +292,7 @@ class _Master:
         self.time = time
         for instance in self.step_order:
             self.active = instance
-            instance.pull_inputs()
+            instance.pull_inputs(again=False)
         for instance in self.step_order:
             self.active = instance
             instance.step(time, step_size)

@@ -170,11 +170,15 @@ class Component:
 
     def set(self, indices: Sequence[int], values: Sequence, fmi_type: str = REAL) -> None:
         """Set parameters or inputs of ``fmi_type``; outputs are refused."""
-        settable, convert, store = self._settable[fmi_type], _CONVERT[fmi_type], self.values
+        if not self._settable[fmi_type].issuperset(indices):
+            bad = next(i for i in indices if i not in self._settable[fmi_type])
+            raise ComponentError(self._not_settable(bad, fmi_type))
+        if len(indices) != len(values):
+            raise ComponentError(f"{self.model_name}: {len(indices)} value references but "
+                                 f"{len(values)} values")
+        store, convert = self.values, _CONVERT[fmi_type]
         changed = False
         for i, value in zip(indices, values):
-            if i not in settable:
-                raise ComponentError(self._not_settable(i, fmi_type))
             if store[i] != value:
                 store[i] = convert(value)
                 changed = True
@@ -184,15 +188,13 @@ class Component:
 
     def get(self, indices: Sequence[int], fmi_type: str = REAL) -> list:
         """Values of ``fmi_type`` at ``indices``, outputs brought up to date first."""
+        if not self._gettable[fmi_type].issuperset(indices):
+            bad = next(i for i in indices if i not in self._gettable[fmi_type])
+            raise ComponentError(self._not_gettable(bad, fmi_type))
         if self._pending != _FRESH:
             self._refresh()
-        store, gettable = self.values, self._gettable[fmi_type]
-        try:
-            return [store[i] if i in gettable else self._bad_index(i, fmi_type)
-                    for i in indices]
-        except IndexError:
-            raise ComponentError(f"{self.model_name}: value reference out of range "
-                                 f"[0, {len(store) - 1}]") from None
+        store = self.values
+        return [store[i] for i in indices]
 
     def initialize(self) -> None:
         """Validate every parameter, build the model, compute the outputs."""
@@ -280,14 +282,16 @@ class Component:
         return None
 
     def _not_settable(self, i: int, fmi_type: str) -> str:
-        if not 0 <= i < len(self.variables):
+        if not isinstance(i, int) or not 0 <= i < len(self.variables):
             return f"{self.model_name}: value reference {i} out of range [0, {len(self.variables) - 1}]"
         v = self.variables[i]
         return f"{self.model_name}: {v.causality} {v.name} ({v.type}) cannot be set as {fmi_type}"
 
-    def _bad_index(self, i: int, fmi_type: str):
+    def _not_gettable(self, i: int, fmi_type: str) -> str:
+        if not isinstance(i, int) or not 0 <= i < len(self.variables):
+            return f"{self.model_name}: value reference {i!r} out of range [0, {len(self.variables) - 1}]"
         v = self.variables[i]
-        raise ComponentError(f"{self.model_name}: {v.name} is {v.type}, not {fmi_type}")
+        return f"{self.model_name}: {v.name} is {v.type}, not {fmi_type}"
 
 
 class SampledController(Component):

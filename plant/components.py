@@ -13,14 +13,11 @@ from dataclasses import fields
 
 import numpy as np
 
-from .biped import BipedSimulator, standing_state
-try:  # TEMP until plant.biped declares its output table
-    from .biped import OUTPUTS as _BIPED_OUTPUTS
-except ImportError:
-    _BIPED_OUTPUTS = tuple((n, 'real') for n in ['x', 'y', 'vx', 'vy', 'theta_left', 'theta_right', 'beta_left', 'beta_right', 'dtheta_left', 'dtheta_right', 'dbeta_left', 'dbeta_right', 'hip_angle', 'dhip_angle', 'alpha_left', 'alpha_right', 'L_left', 'L_right', 'c_left', 'c_right', 'foot_y_left', 'foot_y_right', 'contact_left', 'contact_right', 'Fn_left', 'Fn_right', 'Ft_left', 'Ft_right', 'stick_left', 'stick_right', 'phase', 'stance_leg', 'leading_leg', 'E_kin', 'E_grav', 'E_spring', 'E_contact', 'E_total', 'hip_torque', 'hip_power', 'hip_current', 'hip_voltage', 'hip_power_elec', 'knee_torque_left', 'knee_torque_right', 'zeta_left', 'zeta_right', 'beta_eq_left', 'beta_eq_right', 'hip_torque_cmd', 'ev_touchdown', 'ev_liftoff'])
+from .biped import OUTPUTS as BIPED_OUTPUTS
+from .biped import PHASE_FALLEN, BipedSimulator, standing_state
 from .biped_model import BipedParams
-from .component import (INPUT, OUTPUT, PARAMETER, Component, ComponentError, boolean, integer,
-                        real, string)
+from .component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Component,
+                        ComponentError, boolean, integer, real, string)
 from .contact import ContactParams
 from .dc_motor import DcMotorParams
 from .ideal_actuator import LEGS, IdealActuatorParams, IdealKneeActuator
@@ -156,8 +153,7 @@ class SslipPlantComponent(Component):
         if not sim.running:
             self.stop_message = f"S-SLIP motion ended at t = {sim.t:.9f} s: {sim.outcome}"
             return False
-        sim.set_knee_stiffness(self["zeta_left"], self["zeta_right"])
-        sim.set_alpha0_next(self["alpha0_next"])
+        sim.set_inputs(self["zeta_left"], self["zeta_right"], self["alpha0_next"])
         events = sim.advance(t + h)
         self["event_time"] = events[-1].time if events else math.nan
         if not sim.running:
@@ -177,14 +173,17 @@ class SslipPlantComponent(Component):
                            beta_fall=self["beta_fall"])
 
 
-def _slots(component, names) -> tuple:
-    """(variable index, index in the kernel's output array) of ``names``."""
-    return tuple((component.index[n], OUTPUT_NAMES.index(n)) for n in names)
+def _slots(component, table, names) -> tuple:
+    """(variable index, index in the model's output array ordered as ``table``)."""
+    return tuple((component.index[n], table.index(n)) for n in names)
 
 
-_SSLIP_REAL_SLOTS = _slots(SslipPlantComponent, [n for n, _, _ in SSLIP_REAL_OUTPUTS])
-_SSLIP_INTEGER_SLOTS = _slots(SslipPlantComponent, [n for n, _ in SSLIP_INTEGER_OUTPUTS])
-_SSLIP_BOOLEAN_SLOTS = _slots(SslipPlantComponent, [f"contact_{leg}" for leg in LEGS])
+_SSLIP_REAL_SLOTS = _slots(SslipPlantComponent, OUTPUT_NAMES,
+                           [n for n, _, _ in SSLIP_REAL_OUTPUTS])
+_SSLIP_INTEGER_SLOTS = _slots(SslipPlantComponent, OUTPUT_NAMES,
+                              [n for n, _ in SSLIP_INTEGER_OUTPUTS])
+_SSLIP_BOOLEAN_SLOTS = _slots(SslipPlantComponent, OUTPUT_NAMES,
+                              [f"contact_{leg}" for leg in LEGS])
 
 
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------
@@ -452,7 +451,7 @@ def _biped_unit(name: str) -> str:
 def _biped_outputs() -> tuple:
     inputs = tuple(name for name, *_ in BIPED_INPUTS)
     declared = []
-    for name, _ in _BIPED_OUTPUTS:
+    for name, _ in BIPED_OUTPUTS:
         if name in inputs:
             continue   # inputs echoed by the model
         if name in BIPED_BOOLEAN_OUTPUTS:
@@ -490,7 +489,6 @@ class BipedPlantComponent(Component):
     def __init__(self):
         super().__init__()
         self.sim = None
-        self._output_names = tuple(v.name for v in self.variables if v.causality == OUTPUT)
 
     def validate(self):
         self._params()
@@ -504,9 +502,13 @@ class BipedPlantComponent(Component):
         self._apply_inputs()
 
     def compute_outputs(self):
-        outputs = self.sim.outputs()
-        for name in self._output_names:
-            self[name] = outputs[name]
+        store, values = self.values, self.sim.output_array().tolist()
+        for i, j in _BIPED_REAL_SLOTS:
+            store[i] = values[j]
+        for i, j in _BIPED_INTEGER_SLOTS:
+            store[i] = int(values[j])
+        for i, j in _BIPED_BOOLEAN_SLOTS:
+            store[i] = values[j] != 0.0
 
     def compute_feedthrough(self):
         self._apply_inputs()
@@ -515,7 +517,7 @@ class BipedPlantComponent(Component):
     def advance(self, t, h):
         self._apply_inputs()
         self.sim.advance(t + h)
-        if self.sim.outputs()["phase"] == 4:
+        if self.sim.output_array()[_BIPED_PHASE] == PHASE_FALLEN:
             self.stop_message = f"biped fell at t = {t + h:.6f} s (hip below y_fall)"
             return False
         return True
@@ -533,3 +535,12 @@ class BipedPlantComponent(Component):
 
     def _params(self) -> BipedParams:
         return biped_params_from({name: self[name] for name in BIPED_MODEL_PARAMETERS})
+
+
+_BIPED_NAMES = [name for name, _ in BIPED_OUTPUTS]
+_BIPED_PHASE = _BIPED_NAMES.index("phase")
+_BIPED_REAL_SLOTS, _BIPED_INTEGER_SLOTS, _BIPED_BOOLEAN_SLOTS = (
+    _slots(BipedPlantComponent, _BIPED_NAMES,
+           [v.name for v in BipedPlantComponent.variables
+            if v.causality == OUTPUT and v.type == fmi_type])
+    for fmi_type in (REAL, INTEGER, BOOLEAN))

@@ -303,3 +303,44 @@ def test_ssp_export_reads_back_with_fmpy(fmu_dir, tmp_path):
 def test_fixture_fmus_pass_fmpy_validation(fmu_dir):
     for name in ("BouncingBall.fmu", "BbGain.fmu"):
         assert validate_fmu(str(fmu_dir / name)) == []
+
+
+# --- event location (orchestration/events.py) ------------------------------------------------
+def _locate(bracket, indicator):
+    trials = 0
+    while not bracket.converged:
+        t = bracket.next_trial()
+        bracket.update(t, [indicator(t)])
+        trials += 1
+    return trials
+
+
+def _bracket(indicator, hints=()):
+    from orchestration.events import Bracket, Watch
+    from orchestration.system import EventSpec
+    watch = Watch(EventSpec("plant", "z", -1))
+    return Bracket(0.0, 1e-3, [indicator(0.0)], [indicator(1e-3)], [watch], 1e-9, hints)
+
+
+def test_a_right_hint_closes_the_bracket_in_two_trials():
+    t_event = 3.3e-4
+
+    def indicator(t):
+        return math.cos(2e3 * t) - math.cos(2e3 * t_event)    # falling through t_event
+
+    bracket = _bracket(indicator, hints=[t_event])
+    assert _locate(bracket, indicator) == 2
+    assert bracket.a < t_event <= bracket.b and bracket.b - bracket.a < 1e-9
+
+
+def test_a_wrong_hint_costs_little_and_illinois_finishes_the_job():
+    t_event = 3.3e-4
+
+    def indicator(t):
+        return math.cos(2e3 * t) - math.cos(2e3 * t_event)
+
+    for hint in (6e-4, 1e-4, math.nan):
+        bracket = _bracket(indicator, hints=[hint])
+        trials = _locate(bracket, indicator)
+        assert bracket.a < t_event <= bracket.b and trials <= 10, hint
+    assert _locate(_bracket(indicator), indicator) <= 8     # Illinois alone, smooth indicator

@@ -1,0 +1,199 @@
+"""The component protocol (plant/component.py) and the FMI layer over it (fmus/base.py):
+value access, lazy outputs, sampled-data semantics, the communication-point check, flat
+snapshots, the FMU cache."""
+import math
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2Terminated
+
+from fmus.build import cached_fmus
+from plant.component import (INPUT, OUTPUT, PARAMETER, Component, ComponentError,
+                             SampledController, integer, real)
+from plant.components import SslipPlantComponent
+from tests.fmu_host import Instance, release
+
+
+class Counter:
+    """A controller object with a clock: its output counts the samples it has taken."""
+
+    def __init__(self):
+        self.samples = 0
+
+    def update(self, u):
+        self.samples += 1
+        return self.samples, 2.0 * u
+
+
+class CountingController(SampledController):
+    model_name = "CountingController"
+    description = "test: counts its samples"
+    variables = (real("gain", PARAMETER, "1", "unused", 1.0),
+                 real("u", INPUT, "1", "input", 0.0),
+                 integer("samples", OUTPUT, "samples taken", depends_on=None),
+                 real("y", OUTPUT, "1", "2 u", depends_on=None))
+
+    def build(self):
+        self.controller = Counter()
+
+    def controller_inputs(self):
+        return self["u"]
+
+    def compute(self, controller, inputs):
+        return controller.update(inputs)
+
+    def publish_output(self, output):
+        self["samples"], self["y"] = output
+
+
+def started(component_class, **parameters):
+    component = component_class()
+    component.setup(0.0)
+    for name, value in parameters.items():
+        component[name] = value
+    component.initialize()
+    return component
+
+
+def test_a_sampled_controller_samples_at_every_point_even_with_unchanged_inputs():
+    c = started(CountingController)
+    samples, u = c.index["samples"], c.index["u"]
+    seen = []
+    for k in range(5):
+        c.set([u], [3.0])                         # the same input at every point
+        seen.append(c.get([samples], "Integer")[0])
+        c.do_step(k * 0.1, 0.1)
+        assert c.get([samples], "Integer")[0] == seen[-1]   # held over the step
+    assert seen == [1, 2, 3, 4, 5]
+
+
+def test_a_sampled_controller_without_a_set_samples_in_its_step():
+    c = started(CountingController)
+    samples = c.index["samples"]
+    for k in range(3):
+        c.do_step(k * 0.1, 0.1)
+    assert c.get([samples], "Integer")[0] == 3
+
+
+def test_a_snapshot_restores_the_sampled_state_any_number_of_times():
+    c = started(CountingController)
+    samples, u = c.index["samples"], c.index["u"]
+    c.set([u], [1.0])
+    c.do_step(0.0, 0.1)
+    snapshot = c.get_state()
+    runs = []
+    for _ in range(2):
+        c.set_state(snapshot)
+        c.set([u], [2.0])
+        c.do_step(0.1, 0.1)
+        runs.append((c.get([samples], "Integer")[0], c.get([c.index["y"]])[0], c.time))
+    assert runs[0] == runs[1] == (2, 4.0, pytest.approx(0.2))
+
+
+def test_do_step_adopts_a_nearby_time_and_refuses_another():
+    plant = started(SslipPlantComponent)
+    plant.do_step(0.0, 1e-3)
+    plant.do_step(1e-3 * (1 + 5e-13), 1e-3)            # an integer-nanosecond host
+    assert plant.time == pytest.approx(2e-3, abs=1e-15)
+    with pytest.raises(ComponentError, match="communication point t = 0.0025"):
+        plant.do_step(2.5e-3, 1e-3)
+
+
+def test_values_are_typed_and_outputs_cannot_be_set():
+    plant = started(SslipPlantComponent)
+    x, phase = plant.index["x"], plant.index["phase"]
+    assert isinstance(plant.get([phase], "Integer")[0], int)
+    with pytest.raises(ComponentError, match="phase is Integer, not Real"):
+        plant.get([phase], "Real")
+    with pytest.raises(ComponentError, match="output x"):
+        plant.set([x], [1.0])
+    with pytest.raises(ComponentError, match="out of range"):
+        plant.get([10_000], "Real")
+
+
+def test_outputs_follow_a_feedthrough_input_lazily():
+    plant = started(SslipPlantComponent)
+    zl, zr, e_spring = (plant.index[n] for n in ("zeta_left", "zeta_right", "E_spring"))
+    plant.do_step(0.0, 0.05)                        # the stance knee is loaded
+    before = plant.get([e_spring])[0]
+    plant.set([zl, zr], [2 * plant["zeta_left"], 2 * plant["zeta_right"]])
+    assert plant.get([e_spring])[0] == pytest.approx(2 * before, rel=1e-12)
+
+
+def test_a_component_declaration_is_checked():
+    with pytest.raises(ValueError, match="needs a start"):
+        real("k", PARAMETER, "1", "a parameter")
+    with pytest.raises(ValueError, match="description"):
+        real("y", OUTPUT, "1", "")
+    with pytest.raises(ValueError, match="duplicate"):
+        type("Twice", (Component,), {"variables": (real("a", INPUT, "1", "a", 0.0),) * 2})
+
+
+# --- the FMI layer ------------------------------------------------------------------------
+def test_fmu_refuses_a_step_from_another_time_with_a_log_line(fmu_dir, unzipped):
+    plant = Instance(fmu_dir / "SslipPlant.fmu", unzipped["SslipPlant"], name="plant")
+    try:
+        plant.initialize()
+        plant.fmu.doStep(0.0, 1e-3)
+        status = plant.fmu._functions["fmi2DoStep"](plant.fmu.component, 0.5, 1e-3, 0)
+        assert status == 2 and plant.fmu.getBooleanStatus(fmi2Terminated)   # fmi2Discard
+        assert plant.get("x") > 0.0                                          # still readable
+    finally:
+        plant.close()
+    assert "doStep refused: communication point t = 0.5 s differs" in plant.log
+
+
+def test_fmu_state_is_flat_and_restores_bit_identically(fmu_dir, unzipped):
+    md = read_model_description(str(fmu_dir / "SslipPlant.fmu"))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzipped["SslipPlant"]),
+                    modelIdentifier="SslipPlant", instanceName="plant")
+    fmu.instantiate()
+    try:
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        outputs = [v.valueReference for v in md.modelVariables
+                   if v.causality == "output" and v.type == "Real"]
+        fmu.doStep(0.0, 0.1)
+        state = fmu.getFMUstate()
+        serialized = fmu.serializeFMUstate(state)
+        rows = []
+        for _ in range(2):
+            fmu.setFMUstate(state)
+            fmu.doStep(0.1, 0.2)
+            rows.append(fmu.getReal(outputs))
+        fmu.setFMUstate(fmu.deSerializeFMUstate(serialized))
+        fmu.doStep(0.1, 0.2)
+        rows.append(fmu.getReal(outputs))
+        fmu.freeFMUstate(state)
+    finally:
+        release(fmu)
+    assert np.array_equal(rows[0], rows[1], equal_nan=True)
+    assert np.array_equal(rows[0], rows[2], equal_nan=True)
+
+
+def test_start_values_round_trip_exactly(fmu_dir):
+    md = read_model_description(str(fmu_dir / "SslipPlant.fmu"))
+    start = {v.name: v.start for v in md.modelVariables}
+    assert float(start["y0"]) == SslipPlantComponent.variables[
+        SslipPlantComponent.index["y0"]].start
+    assert float(start["zeta_left"]) == SslipPlantComponent.variables[
+        SslipPlantComponent.index["zeta_left"]].start
+
+
+def test_built_fmus_are_cached_by_their_sources(tmp_path, monkeypatch):
+    monkeypatch.setenv("VSKWALK_CACHE", str(tmp_path))
+    first = cached_fmus(["KneeActuator"])
+    fmu = first / "KneeActuator.fmu"
+    mtime = fmu.stat().st_mtime_ns
+    assert cached_fmus(["KneeActuator"]) == first and fmu.stat().st_mtime_ns == mtime
+    assert first.parent == tmp_path / "built"
+    assert not [p for p in first.iterdir() if p.name.startswith(".KneeActuator-")]
+
+
+def test_math_isfinite_guard_names_the_input():
+    plant = started(SslipPlantComponent)
+    plant.set([plant.index["zeta_left"]], [math.nan])
+    with pytest.raises(ComponentError, match="input zeta_left = nan is not finite"):
+        plant.do_step(0.0, 1e-3)
