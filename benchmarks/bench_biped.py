@@ -30,7 +30,8 @@ WALK_TIME = 2.0
 def recorded_walk():
     """(start state, master result) of the passive walk under the in-process master."""
     from orchestration import biped_walk as bw
-    state, _ = bw.vlo_start(BipedParams(), bw.PASSIVE_CONTROL, bw.PASSIVE_START)
+    from plant.biped_start import PASSIVE_START
+    state = bw.start_state(BipedParams(), bw.PASSIVE_CONTROL, PASSIVE_START)
     return state, bw.run_passive(WALK_TIME)
 
 

@@ -26,17 +26,22 @@ import numpy as np
 import _common  # noqa: F401  (puts the project on sys.path)
 
 from controller import stiffness_law  # noqa: E402
-from controller.biped_controller import INPUT_NAMES, LEFT, BipedController  # noqa: E402
+from controller.biped_controller import INPUT_NAMES, BipedController  # noqa: E402
+from controller.biped_reference import (IMPACT_WIDTHS, IMPACT_WINDOW,  # noqa: E402
+                                       REFERENCE_HARMONICS, fit_step_reference)
 from controller.gait_controller import GaitSchedule, StiffnessController  # noqa: E402
 from controller.references import (FAST_GAIT, SLOW_GAIT, FourierReference,  # noqa: E402
                                    design_matrix, fit_reference, fit_series_with_impact,
                                    impact_shape, sample_step)
 from controller.stiffness_law import LawParams  # noqa: E402
 from orchestration import biped_walk as bw  # noqa: E402
+from orchestration.biped_analysis import extract_step  # noqa: E402
 from orchestration import gait_switch as gs  # noqa: E402
-from plant.params import SslipParams, check_positive  # noqa: E402
+from plant.biped_start import PASSIVE_START  # noqa: E402
+from plant.codes import LEFT  # noqa: E402
+from plant.params import PAPER_SSLIP, check_positive  # noqa: E402
 
-PARAMS = SslipParams.from_normalised(0.224, math.radians(170.0))   # the paper's S-SLIP
+PARAMS = PAPER_SSLIP   # the paper's S-SLIP
 SWITCH_RUN = 3.0      # s of the gait switch: slow gait, the blend to the fast one
 WALK_RUN = 2.0        # s of the biped walk (after a 1.5 s passive run for its reference)
 REPEATS = 3
@@ -213,18 +218,18 @@ def main():
               + ("" if old.harmonics == new.harmonics else f"  (old: {old.harmonics})"))
 
     passive = bw.run_passive(1.5)
-    step = bw.extract_step(passive.data, bw.REFERENCE_STEP)
+    step = extract_step(passive.data, bw.REFERENCE_STEP)
     theta = (step.s - step.s_td) / step.step_length
-    X = design_matrix(theta, bw.REFERENCE_HARMONICS)
-    phases = theta[theta < bw.IMPACT_WINDOW]
+    X = design_matrix(theta, REFERENCE_HARMONICS)
+    phases = theta[theta < IMPACT_WINDOW]
     t_old, old = best_time(lambda: lstsq_fit_with_impact(X, theta, step.vx, phases,
-                                                         bw.IMPACT_WIDTHS))
+                                                         IMPACT_WIDTHS))
     t_new, new = best_time(lambda: fit_series_with_impact(X, theta, step.vx, phases,
-                                                          bw.IMPACT_WIDTHS))
+                                                          IMPACT_WIDTHS))
     same = (old[2], old[3]) == (new[2], new[3])
     print(f"{'biped speed + impact':34s} {t_old:8.3f} {t_new:8.3f} {t_old / t_new:7.1f}   "
           f"{max(np.max(np.abs(old[0] - new[0])), abs(old[1] - new[1])):.1e}"
-          f"  ({len(phases) * len(bw.IMPACT_WIDTHS)} candidates, "
+          f"  ({len(phases) * len(IMPACT_WIDTHS)} candidates, "
           f"{'same' if same else 'DIFFERENT'} phase and width)")
 
     print(f"\nper update (copy + update), best of {REPEATS}:")
@@ -235,9 +240,9 @@ def main():
     switch = gs.run_monolithic(gs.Scenario(stop_time=SWITCH_RUN))
     per_update("StiffnessController", StiffnessController(law, schedule), sslip_samples(switch),
                lambda c, args: c.update(*args))
-    reference, _ = bw.fit_step_reference(step, bw.REFERENCE_HARMONICS)
+    reference, _ = fit_step_reference(step, REFERENCE_HARMONICS)
     walk = bw.run_walk(reference, stop_time=WALK_RUN)
-    start = bw.PASSIVE_START
+    start = PASSIVE_START
     biped = BipedController(bw.WALK_CONTROL, reference)
     biped.start_single_support(LEFT, start.alpha_lo, start.theta_lo, start.x0)
     per_update("BipedController", biped, biped_samples(walk), lambda c, v: c.update(v))

@@ -1,16 +1,13 @@
-"""The gait-switch experiment (Sec. IV): wall time, and what event location buys. Printed.
+"""The gait-switch experiment (Sec. IV): what event location buys. Printed.
 
-1. Wall time of the whole run (12.5 s simulated, 1 ms): co-simulation (three FMUs under the
-   master, events located) vs the monolithic sampled-data reference (numba), in one process.
-2. The same system in DNV's libcosim (fixed step, Jacobi, no event location) and in our
-   master with event location switched off: how far each lands from the event-located run
-   (hip state at the grid points, VLO heights, whether it still walks).
+The same system in DNV's libcosim (fixed step, Jacobi, no event location) and in our master
+with event location switched off: how far each lands from the event-located run (hip state
+at the grid points, whether it still walks). Wall times of the experiment against the
+compiled floor and the monolithic run: benchmarks/bench_master.py.
 Run: python benchmarks/bench_gait_switch.py
 """
 import os
 import sys
-import tempfile
-from pathlib import Path
 
 os.environ.setdefault("VSKWALK_FMU_NUMBA", "1")   # as `vskwalk gait-switch` runs the FMUs
 
@@ -18,10 +15,9 @@ import numpy as np
 
 from _common import timed  # noqa: E402  (puts the project on sys.path)
 
-from fmus.build import build_fmus  # noqa: E402
+from fmus.build import cached_fmus  # noqa: E402
 from orchestration import gait_switch as gs  # noqa: E402
 from orchestration.libcosim_host import LibcosimError, run_libcosim  # noqa: E402
-from orchestration.system import load_system  # noqa: E402
 
 
 def grid_rows(data, step):
@@ -43,23 +39,13 @@ def compare(name, data, reference, step):
 
 def main():
     scenario = gs.Scenario()
-    fmu_dir = Path(tempfile.mkdtemp())
-    build_fmus(fmu_dir)
-    gs.run_monolithic(gs.Scenario(stop_time=0.05))  # compile
-    gs.run_cosim(gs.Scenario(stop_time=0.01), fmu_dir)  # load, compile the FMU kernels
-    t_mono, mono = timed(lambda: gs.run_monolithic(scenario))
-    t_co, co = timed(lambda: gs.run_cosim(scenario, fmu_dir))
-    sim_t = scenario.stop_time
-    print(f"gait-switch, {sim_t:g} s simulated at h = {scenario.step * 1e3:g} ms "
-          f"(FMU kernels: {'numba' if os.environ['VSKWALK_FMU_NUMBA'] == '1' else 'plain Python'}):")
-    print(f"  co-simulation (3 FMUs, events located) {t_co:6.2f} s = {sim_t / t_co:.2f}x real time")
-    print(f"  monolithic sampled-data (numba)        {t_mono:6.2f} s = {sim_t / t_mono:.1f}x real time"
-          f" -> co-sim / monolithic = {t_co / t_mono:.1f}x")
-    print("what event location buys (reference: our master with events located):")
+    fmu_dir = cached_fmus()
+    co = gs.run_cosim(scenario, fmu_dir)
+    print(f"gait-switch, {scenario.stop_time:g} s simulated at h = {scenario.step * 1e3:g} ms; "
+          "what event location buys (reference: our master with events located):")
     _, no_events = timed(lambda: gs.run_cosim(scenario, fmu_dir, locate_events=False))
     compare("our master, no event location", no_events.data, co.data, scenario.step)
-    system = load_system(gs.SYSTEM)
-    system.component("controller").parameters.update(scenario.controller_parameters())
+    system = gs.scenario_system(scenario)
     try:
         t_lc, lc = timed(lambda: run_libcosim(system, fmu_dir, scenario.stop_time, scenario.step))
         compare(f"libcosim (Jacobi, {t_lc:.1f} s wall)", lc, co.data, scenario.step)
@@ -73,4 +59,4 @@ def main():
 if __name__ == "__main__":
     main()
     sys.stdout.flush()
-    os._exit(0)   # pythonfmu at interpreter shutdown, see tests/conftest.py
+    os._exit(0)   # pythonfmu's library must not be finalised (docs/fmus.md)

@@ -1,13 +1,13 @@
 """Sampling error of the co-simulated controller: sampled-data loop vs continuous time. Printed.
 
 The co-simulation samples the knee-stiffness law at every communication point and holds u
-(zero-order hold) over the step h. ``orchestration.monolithic.run_sslip`` reproduces the
-co-simulation to round-off (same communication points, same event location), so its error
+(zero-order hold) over the step h. The monolithic run (the master over the same components
+in-process, ``gait_switch.run_monolithic``) reproduces the co-simulation, so its error
 against the continuous-time loop (``orchestration.continuous.run_continuous``, u recomputed
 at every right-hand-side evaluation: the limit h → 0) *is* the co-simulation's sampling error.
 
 Scenario: the gait switch of Sec. IV (slow → fast at x = 1.0 m → slow at x = 5.5 m, blended
-over 3 footfalls), from the slow natural gait's VLO, ~8 s. Errors are the max over the common
+over 5 footfalls, smoothstep), from the slow natural gait's VLO, ~8 s. Errors are the max over the common
 1 ms grid of |Δy| and |Δẋ|, and the differences of the VLO states at the last VLO both runs
 reach; observed order p = log(e(h1)/e(h2)) / log(h1/h2) between successive h.
 Run: python benchmarks/bench_sampling.py [stop_time]
@@ -24,10 +24,9 @@ from controller.gait_controller import GaitSchedule, StiffnessController  # noqa
 from controller.references import FAST_GAIT, SLOW_GAIT, reference_for  # noqa: E402
 from controller.stiffness_law import LawParams  # noqa: E402
 from orchestration.continuous import run_continuous  # noqa: E402
-from orchestration.monolithic import run_sslip  # noqa: E402
+from orchestration import gait_switch as gs  # noqa: E402
 from plant import sslip_kernel as k  # noqa: E402
 from plant.params import SslipParams  # noqa: E402
-from plant.sslip import SslipSimulator  # noqa: E402
 
 PARAMS = SslipParams.from_normalised(0.224, math.radians(170))
 VLO = (0.9617184088363573, 0.8073701987236002, 0.0)
@@ -85,8 +84,7 @@ def main(stop_time=8.0):
     print(f"references fitted in {time.perf_counter() - t0:.2f} s "
           f"(slow {refs['slow'].harmonics}, fast {refs['fast'].harmonics} harmonics); "
           f"scenario slow -> fast at x = 1.0 m -> slow at x = 5.5 m, {stop_time:g} s")
-    run_sslip(SslipSimulator(p, *VLO, ALPHA0), 0.01, 1e-3, make_controller(refs, law),
-              zeta_bounds=bounds)  # warm up numba
+    gs.run_monolithic(gs.Scenario(stop_time=0.01))  # warm up numba
 
     conts = {}
     for rtol, atol in ((1e-10, 1e-12), (1e-12, 1e-14)):
@@ -115,17 +113,16 @@ def main(stop_time=8.0):
           f"u in [{law.u_min:.1f}, {law.u_max:.1f}])")
 
     m = len(vc)
-    print("\nsampled-data loop = monolithic run_sslip, which equals the co-simulation (master +"
-          " FMUs) to round-off;\nits errors against the continuous-time loop over the 1 ms grid"
+    print("\nsampled-data loop = the monolithic run, which equals the co-simulation (master +"
+          " FMUs);\nits errors against the continuous-time loop over the 1 ms grid"
           f" up to t = {t_cmp:.3f} s (VLO #{m} of the continuous run) and at VLO #{m}:")
     print(f"{'h (s)':>9} {'wall (s)':>9} {'max|dy| (m)':>12} {'p':>5} {'max|dvx| (m/s)':>15}"
           f" {'p':>5} {'dy VLO (m)':>11} {'p':>5} {'dvx VLO':>10} {'dt VLO (s)':>11}"
           f" {'max|u|':>7} {'margin':>8}  fate")
     prev = None
     for h in STEPS:
-        sim = SslipSimulator(p, *VLO, ALPHA0)
         t0 = time.perf_counter()
-        res = run_sslip(sim, stop_time, h, make_controller(refs, law), zeta_bounds=bounds)
+        res = gs.run_monolithic(gs.Scenario(stop_time=stop_time, step=h))
         wall = time.perf_counter() - t0
         sg, sok = on_grid(res, grid)
         ok = cok & sok

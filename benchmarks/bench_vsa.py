@@ -3,8 +3,7 @@ asserted.
 
 Both knees, 1 ms communication steps (20 RK4 sub-steps of 50 µs per knee for the vsaUT-II
 model, paper Sec. V), commands and knee angles varying from step to step, given as tuples
-of floats (as ``orchestration.monolithic.BipedLoop`` passes them) and as arrays (as the
-KneeActuator FMU does). The baseline is the previous implementation's ``step``, copied
+of floats (as the KneeActuator component passes them) and as arrays. The baseline is the previous implementation's ``step``, copied
 below (plain Python, per-step numpy arrays); it runs on the same state, so the printed
 agreement is that of the two implementations. Also the snapshot, restore and deepcopy
 costs. Numba on in this process; the same comparison in plain Python (as inside an FMU,

@@ -31,12 +31,13 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT
+from plant.ideal_actuator import U_MAX
+
 from .min_jerk import min_jerk, min_jerk_piece
 from .references import FourierReference
 from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
 
-LEFT, RIGHT = 0, 1
-PHASE_SS, PHASE_DS, PHASE_FLIGHT = 1, 2, 3
 HIP_DS_MODES = ("free", "hold")
 
 INPUT_NAMES = ("x", "y", "vx", "vy", "hip_angle", "dhip_angle", "alpha_left", "alpha_right",
@@ -70,7 +71,7 @@ class BipedControlParams:
     kd: float = 25.0
     kv: float = 50.0
     u_min: float | None = None              # default −ζ0
-    u_max: float = 1000.0
+    u_max: float = U_MAX                    # Sec. VII-B: u ∈ [−ζ0, 1000] N m/rad
     mu: float = 1e-3
 
     def __post_init__(self):
@@ -144,6 +145,18 @@ def retraction(rho: float, beta0: float, beta_ret: float,
         return beta_ret, 0.0
     b, db, _ = min_jerk_piece(rho, s2, s3, beta_ret, beta0)
     return b, db
+
+
+def swing_posture(params: BipedControlParams, alpha_lo: float, theta_lo: float, alpha: float,
+                  dalpha: float) -> tuple[float, float, float, float]:
+    """The swing leg on its trajectory with the stance leg at angle α, turning at α̇ = dα/dt,
+    after a lift-off at α_lo with the swing-minus-stance hip angle θ_lo: (θ_rel*, dθ_rel*/dt,
+    β*, dβ*/dt) from ρ (21), the hip swing (22) and the retraction (23)."""
+    rho = rho_of_alpha(alpha, alpha_lo, params.alpha_td)
+    drho = dalpha / (params.alpha_td - alpha_lo)
+    theta, dtheta, _ = min_jerk(rho, theta_lo, params.theta_td_rel)
+    beta, dbeta = retraction(rho, params.beta0, params.beta_ret, params.splits)
+    return theta, dtheta * drho, beta, dbeta * drho
 
 
 def alpha_rate(x, y, vx, vy, c) -> float:

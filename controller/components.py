@@ -13,10 +13,13 @@ from pathlib import Path
 
 from plant.component import (INPUT, OUTPUT, PARAMETER, ComponentError, SampledController,
                              boolean, integer, real, string)
+from plant.biped_start import PASSIVE_START
+from plant.codes import LEFT, PHASE_DS
+from plant.ideal_actuator import U_MAX, ZETA_MIN_FRACTION
 from plant.params import PAPER_SSLIP, SslipParams
 
 from . import references
-from .biped_controller import INPUT_NAMES, BipedControlParams, BipedController
+from .biped_controller import HIP_DS_MODES, INPUT_NAMES, BipedControlParams, BipedController
 from .gait_controller import GaitSchedule, StiffnessController
 from .references import FAST_GAIT, SLOW_GAIT, GaitSpec, reference_from_record
 from .stiffness_law import LawParams
@@ -102,8 +105,9 @@ class StiffnessControllerComponent(SampledController):
         real("kp", PARAMETER, "1/s2", "height gain kappa_p", 50.0),
         real("kd", PARAMETER, "1/s", "height gain kappa_d", 25.0),
         real("kv", PARAMETER, "1/s", "velocity gain kappa_v", 50.0),
-        real("zeta_min", PARAMETER, "N.m/rad", "lowest commanded stiffness", 0.01 * _Z),
-        real("zeta_max", PARAMETER, "N.m/rad", "highest commanded stiffness", _Z + 1000.0),
+        real("zeta_min", PARAMETER, "N.m/rad", "lowest commanded stiffness",
+             ZETA_MIN_FRACTION * _Z),
+        real("zeta_max", PARAMETER, "N.m/rad", "highest commanded stiffness", _Z + U_MAX),
         real("mu", PARAMETER, "rad/(kg.m)", "Tikhonov damping of the inverse of the L_g terms, "
              ">= 0", 1e-3),
         real("switch_x1", PARAMETER, "m", "position of the switch to gait 2", 1.0),
@@ -151,9 +155,9 @@ class StiffnessControllerComponent(SampledController):
         v = self.values
         i = self.index
         stance, phase = v[i["stance_leg"]], v[i["phase"]]
-        feet = [v[i["c_left"]] if stance == 0 else v[i["c_right"]]]
-        if phase == 2:
-            feet.append(v[i["c_left"]] if v[i["leading_leg"]] == 0 else v[i["c_right"]])
+        feet = [v[i["c_left"]] if stance == LEFT else v[i["c_right"]]]
+        if phase == PHASE_DS:
+            feet.append(v[i["c_left"]] if v[i["leading_leg"]] == LEFT else v[i["c_right"]])
         return v[i["x"]], v[i["y"]], v[i["vx"]], v[i["vy"]], phase, stance, feet
 
     def compute(self, controller, inputs):
@@ -183,11 +187,11 @@ BIPED_PARAMETERS = [
     ("mu", "rad/(kg.m)", _D.mu, "Tikhonov damping of the stiffness law's inverse"),
     ("eps", "m", _D.eps, "half-width of the height-control zone around VLO, eq. (17)"),
     ("zeta0", "N.m/rad", _D.zeta0, "nominal knee stiffness (Table I)"),
-    ("start_alpha_lo", "rad", math.radians(76.0),
+    ("start_alpha_lo", "rad", PASSIVE_START.alpha_lo,
      "start mid-swing: stance angle of attack at the swing leg's lift-off"),
-    ("start_theta_lo", "rad", math.radians(-28.3),
+    ("start_theta_lo", "rad", PASSIVE_START.theta_lo,
      "start mid-swing: swing-minus-stance hip angle at that lift-off"),
-    ("start_c_stance", "m", 0.0, "start: the stance foot position")]
+    ("start_c_stance", "m", PASSIVE_START.x0, "start: the stance foot position")]
 BIPED_COMMANDS = [  # (output, BipedControlOutput field, unit, description)
     ("zeta_cmd_left", "zeta_left", "N.m/rad", "commanded left knee stiffness"),
     ("zeta_cmd_right", "zeta_right", "N.m/rad", "commanded right knee stiffness"),
@@ -205,7 +209,6 @@ BIPED_INTEGERS = [
     ("ctrl_stance", "stance_leg", "stance (SS) / trailing (DS) leg, 0 left 1 right"),
     ("regime", "regime", "stiffness-law regime: 0 off, 1 height, 2 velocity, 3 DS"),
     ("steps", "steps", "touch-downs counted")]
-HIP_DS_CODES = ("free", "hold")
 
 
 def biped_published_outputs(out) -> dict:
@@ -292,7 +295,7 @@ class BipedControllerComponent(SampledController):
         return BipedControlParams(kp_hip=self["kp_hip"], kd_hip=self["kd_hip"], mu=self["mu"],
                                   eps=self["eps"], zeta0=self["zeta0"],
                                   stiffness_control=self["stiffness_control"],
-                                  hip_in_ds=HIP_DS_CODES[self["hip_in_ds"]])
+                                  hip_in_ds=HIP_DS_MODES[self["hip_in_ds"]])
 
     def _reference(self):
         if not self["reference"]:

@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass, field
 from itertools import pairwise
 
+from plant.codes import LEFT, PHASE_DS, PHASE_SS
+
 from .references import FourierReference, blend
 from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
 
@@ -156,7 +158,7 @@ class StiffnessController:
         """u at this communication point (eqs. 17–19 on the reference of eq. 11). ``feet`` =
         [c1] (SS) or [c1, c2] (DS), roles of eqs. (17)–(19); ``stance_leg`` is the physical
         index of leg 1."""
-        if phase not in (1, 2):
+        if phase not in (PHASE_SS, PHASE_DS):
             return self._output(0.0, 0.0, stance_leg, REGIME_OFF, 0.0, 0.0, 1.0)
         c_last = feet[-1]
         if c_last != self.last_footfall:
@@ -171,7 +173,7 @@ class StiffnessController:
 
     def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps) -> ControlOutput:
         """Leg roles (1: stance/trailing, 2: leading) to physical knees."""
-        u_left, u_right = (u1, u2) if stance_leg == 0 else (u2, u1)
+        u_left, u_right = (u1, u2) if stance_leg == LEFT else (u2, u1)
         z0 = self.law.zeta0
         return ControlOutput(u_left, u_right, z0 + u_left, z0 + u_right, self.next_alpha0(),
                              regime, h1, h2, ev_eps, self.segment, self.weight())
@@ -179,4 +181,4 @@ class StiffnessController:
 
 def eps_indicator(phase: int, x: float, c1: float, eps: float) -> float:
     """|x − c1| − ε in single support (the switch between (17) and (18)); +1 otherwise."""
-    return abs(x - c1) - eps if phase == 1 else 1.0
+    return abs(x - c1) - eps if phase == PHASE_SS else 1.0

@@ -28,6 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from plant.ideal_actuator import U_MAX, ZETA_MIN_FRACTION
 from plant.params import check_finite, check_positive
 
 REGIME_OFF, REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE = 0, 1, 2, 3
@@ -36,7 +37,8 @@ REGIME_OFF, REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE = 0, 1, 2, 3
 @dataclass(frozen=True)
 class LawParams:
     """Gains {ε, κp, κd, κv} (Sec. IV: {0.1 m, 50 s⁻², 25 s⁻¹, 50 s⁻¹}), system constants and
-    stiffness bounds (DESIGN: [1 % ζ0, ζ0 + 1000 N m/rad] for the S-SLIP)."""
+    stiffness bounds (default: the S-SLIP actuator's [1 % ζ0, ζ0 + 1000 N m/rad],
+    ``plant.ideal_actuator``)."""
 
     m: float
     g: float
@@ -64,11 +66,11 @@ class LawParams:
 
     @property
     def lower(self) -> float:
-        return 0.01 * self.zeta0 if self.zeta_min is None else self.zeta_min
+        return ZETA_MIN_FRACTION * self.zeta0 if self.zeta_min is None else self.zeta_min
 
     @property
     def upper(self) -> float:
-        return self.zeta0 + 1000.0 if self.zeta_max is None else self.zeta_max
+        return self.zeta0 + U_MAX if self.zeta_max is None else self.zeta_max
 
     @property
     def u_min(self) -> float:

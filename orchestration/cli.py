@@ -284,6 +284,7 @@ def add_biped_args(p: argparse.ArgumentParser):
 def _biped(kind, args):
     from controller.references import reference_from_record
     from orchestration import biped_walk as bw
+    from orchestration.biped_analysis import format_summary
 
     if args.stop_time is not None and not args.stop_time > 0:
         raise ParameterError(f"--stop-time must be > 0, got {args.stop_time}")
@@ -298,7 +299,7 @@ def _biped(kind, args):
     summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference, not args.grid_events,
                             eps, step, args.actuator)
     print(json.dumps(summary, indent=1, default=float) if args.json else
-          bw.format_summary(kind, summary) + f"\nwrote {out}/")
+          format_summary(kind, summary) + f"\nwrote {out}/")
     return 0 if summary["stop_reason"] == "stop_time" else 3
 
 

@@ -49,14 +49,14 @@ from controller.references import FourierReference, reference_for
 from controller.stiffness_law import LawParams
 from plant import sslip_kernel as kernel
 from plant._jit import njit
-from plant.params import SslipParams, check_alpha0, check_finite, check_positive
+from plant.params import PAPER_SSLIP, SslipParams, check_alpha0, check_finite, check_positive
 
 from .results import CosimResult, EventRecord
 
 SYSTEMS = Path(__file__).resolve().parent / "systems"
 PASSIVE_SYSTEM = SYSTEMS / "sslip_passive.json"
 GAIT_SWITCH_SYSTEM = SYSTEMS / "sslip_gait_switch.json"
-PAPER_PARAMS = SslipParams.from_normalised(0.224, math.radians(170))   # Sec. IV's S-SLIP
+PAPER_PARAMS = PAPER_SSLIP   # Sec. IV's S-SLIP
 FIRST_STEP_PROPOSAL = 1e-3   # s, the plant simulator's first integrator step (plant.sslip)
 
 # --- recorded columns: (name, integer-valued) in row order --------------------------------

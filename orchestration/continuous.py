@@ -47,8 +47,9 @@ from scipy.integrate import solve_ivp
 from controller.gait_controller import StiffnessController, eps_indicator
 from controller.stiffness_law import REGIME_OFF, LawOutput, stiffness_control
 from plant import sslip_kernel as k
+from plant.codes import LEFT, PHASE_DS, PHASE_SS
 from plant.params import SslipParams, check_positive
-from plant.sslip import LEFT, SslipSimulator
+from plant.sslip import SslipSimulator
 
 from .results import CosimResult, EventRecord, build_data, fmi_type_of
 
@@ -59,34 +60,6 @@ CONTROLLER_COLUMNS = ("u_left", "u_right", "zeta_cmd_left", "zeta_cmd_right", "a
 PLANT_EVENT_NAMES = {k.EV_TOUCHDOWN: ("ev_touchdown", -1), k.EV_LIFTOFF: ("ev_liftoff", 1),
                      k.EV_VLO: ("ev_vlo", 1)}
 _EPS_EVENT = -1    # pseudo code of a switching-surface crossing
-
-
-class FastReference:
-    """``FourierReference.evaluate`` vectorised with numpy (equal to round-off)."""
-
-    def __init__(self, ref):
-        n = ref.harmonics
-        self.ref = ref
-        self.w = 2.0 * math.pi / ref.step_length
-        self.s_td = ref.s_td
-        self.kk = np.arange(1, n + 1, dtype=float)
-        self.kw = self.kk * self.w
-        yc, vc = np.asarray(ref.y_coef, float), np.asarray(ref.v_coef, float)
-        self.y0, self.v0 = float(yc[0]), float(vc[0])
-        self.ay, self.by = yc[1:2 * n + 1:2], yc[2:2 * n + 1:2]
-        self.av, self.bv = vc[1:2 * n + 1:2], vc[2:2 * n + 1:2]
-        self.kw_by, self.kw_ay = self.kw * self.by, self.kw * self.ay
-        self.kw_bv, self.kw_av = self.kw * self.bv, self.kw * self.av
-        self.kw2_ay, self.kw2_by = self.kw * self.kw_ay, self.kw * self.kw_by
-
-    def evaluate(self, s: float):
-        theta = self.w * (s - self.s_td)
-        c, sn = np.cos(self.kk * theta), np.sin(self.kk * theta)
-        return (self.y0 + float(self.ay @ c + self.by @ sn),
-                float(self.kw_by @ c - self.kw_ay @ sn),
-                -float(self.kw2_ay @ c + self.kw2_by @ sn),
-                self.v0 + float(self.av @ c + self.bv @ sn),
-                float(self.kw_bv @ c - self.kw_av @ sn))
 
 
 class _Loop:
@@ -101,8 +74,6 @@ class _Loop:
         self.active = controller is not None and controller.enabled
         self.ss_mode = HEIGHT
         self.n_rhs = self.n_clip = 0
-        self.u_extremes = [math.inf, -math.inf]
-        self._fast = {}
         if controller is not None:
             law = controller.law
             self.law_of = {BEFORE: replace(law, eps=0.0), AFTER: replace(law, eps=0.0),
@@ -128,13 +99,7 @@ class _Loop:
             sim = self.sim
             self.controller.update(sim.x, sim.y, sim.vx, sim.vy, sim.phase, sim.stance_leg,
                                    self.feet())
-        self._ref = None
-        if self.active and self.sim.running:
-            ref = self.controller.reference()
-            key = id(ref)
-            if key not in self._fast or self._fast[key].ref is not ref:
-                self._fast[key] = FastReference(ref)
-            self._ref = self._fast[key]
+        self._ref = self.controller.reference() if self.active and self.sim.running else None
 
     def choose_ss_mode(self):
         if self.controller is None:
@@ -189,7 +154,7 @@ class _Loop:
         c1 = feet[0]
         geo = k.leg_geometry
         evs = []
-        if self.phase == k.PHASE_SS:
+        if self.phase == PHASE_SS:
             y_td = sim.y_td
             evs.append((lambda t, s: s[1] - y_td, -1, k.EV_TOUCHDOWN, None))
             if sim.y <= y_td:   # the plant's apex rule: touch down at the top of the arc
@@ -349,7 +314,7 @@ def run_continuous(params: SslipParams, y0: float, vx0: float, vy0: float, alpha
                 sim.set_alpha0_next(loop.controller.next_alpha0())
             phase_before = sim.phase
             k.apply_transition(sim.hs, sim.P, code)
-            if code == k.EV_LIFTOFF and sim.phase == k.PHASE_DS:
+            if code == k.EV_LIFTOFF and sim.phase == PHASE_DS:
                 log.append(EventRecord(t, "plant", "ev_touchdown", -1, 0, 0))
             s = np.array(sim.state_tuple())
             if code in PLANT_EVENT_NAMES:

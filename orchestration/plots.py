@@ -5,8 +5,13 @@ from pathlib import Path
 
 import numpy as np
 
-PHASE_COLOURS = {2: ("tab:orange", "double support"), 3: ("tab:red", "flight"),
-                 4: ("black", "fallen"), 5: ("tab:gray", "stopped")}
+from plant.codes import LEGS, PHASE_DS, PHASE_FALLEN, PHASE_FLIGHT, PHASE_STOPPED
+
+from .biped_analysis import has_vsa_power, stiffness_law_ran, vlo_times
+from .results import CosimResult
+
+PHASE_COLOURS = {PHASE_DS: ("tab:orange", "double support"), PHASE_FLIGHT: ("tab:red", "flight"),
+                 PHASE_FALLEN: ("black", "fallen"), PHASE_STOPPED: ("tab:gray", "stopped")}
 
 
 def _pyplot():
@@ -67,3 +72,68 @@ def plot_hip(data, path: Path, instance: str = "plant", title: str = ""):
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _vlo_lines(ax, result):
+    """Dashed vertical lines at the VLOs of a biped run."""
+    for time, _ in vlo_times(result.data):
+        ax.axvline(time, color="k", ls="--", lw=0.6)
+
+
+def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
+                       reference_window=None) -> list[Path]:
+    """The biped experiments' figures: hip height and speed with VLO lines (Figs. 11/12),
+    inputs and errors (Fig. 13), hip and VSA power (Fig. 14)."""
+    plt = _pyplot()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    d, t = result.data, result.data["time"]
+    paths = [out_dir / f"{prefix}_hip.png"]
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    a1.plot(t, d["plant.y"], lw=1.0)
+    a1.set_ylabel("hip height y (m)")
+    a2.plot(t, d["plant.vx"], lw=1.0, color="tab:green")
+    a2.set_ylabel("forward speed ẋ (m/s)")
+    a2.set_xlabel("time (s)")
+    for ax in (a1, a2):
+        _vlo_lines(ax, result)
+        if reference_window is not None:
+            ax.axvspan(*reference_window, color="tab:orange", alpha=0.2, lw=0)
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(paths[0], dpi=120)
+    plt.close(fig)
+    if stiffness_law_ran(d):
+        paths.append(out_dir / f"{prefix}_inputs_errors.png")
+        fig, axes = inputs_errors_figure(d, 100.0, "cm")
+        axes[0].legend(fontsize=8)
+        for ax in axes:
+            _vlo_lines(ax, result)
+        fig.suptitle("Fig. 13 analogue: control inputs and errors")
+        fig.tight_layout()
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+    paths.append(out_dir / f"{prefix}_power.png")
+    fig, ax = plt.subplots(figsize=(9, 4))
+    ax.plot(t, d["plant.hip_power"], lw=0.7, label="hip, mechanical τω")
+    ax.plot(t, d["plant.hip_power_elec"], lw=0.7, label="hip, electrical Vi")
+    vsa = has_vsa_power(d)
+    if vsa:
+        for leg in LEGS:
+            ax.plot(t, d[f"actuator.power_stiffness_{leg}"], lw=0.6,
+                    label=f"VSA stiffness motor, {leg}")
+            ax.plot(t, d[f"actuator.power_equilibrium_{leg}"], lw=0.6,
+                    label=f"VSA equilibrium motor, {leg}")
+    ax.set_ylabel("power (W)")
+    ax.set_xlabel("time (s)")
+    ax.legend(fontsize=8)
+    _vlo_lines(ax, result)
+    ax.grid(alpha=0.3)
+    fig.suptitle("Fig. 14 analogue: hip and VSA (electrical) power" if vsa else
+                 "Fig. 14 analogue: hip power (VSA power needs the vsaUT-II model: "
+                 "--actuator vsa)")
+    fig.tight_layout()
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths

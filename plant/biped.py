@@ -17,6 +17,8 @@ import numpy as np
 from scipy.integrate import DOP853
 
 from . import biped_model as bm
+from .codes import PHASE_DS, PHASE_FALLEN, PHASE_FLIGHT, PHASE_SS
+from .ideal_actuator import U_MAX
 from ._jit import njit
 from .biped_model import (
     D_ECONTACT,
@@ -59,11 +61,9 @@ from .biped_model import (
 from .dop853 import integrate
 from .params import ParameterError, check_finite, check_positive
 
-PHASE_SS, PHASE_DS, PHASE_FLIGHT, PHASE_FALLEN = 1, 2, 3, 4
 # "DOP853": the compiled integrator of plant/dop853.py; "scipy-DOP853": scipy's solver
 # stepped directly (no contact-change location), the reference it is checked against
 METHODS = ("DOP853", "scipy-DOP853")
-ZETA_MAX_EXTRA = 1000.0     # Sec. VII-B: ζ ∈ [0, ζ0 + 1000] N m/rad
 
 # --- outputs -----------------------------------------------------------------------------
 # (name, kind, per leg): a per-leg entry is two outputs, name_left then name_right
@@ -103,7 +103,7 @@ def fill_outputs(hs, P, out):
     """All outputs at the state and inputs in hs, in the order of OUTPUTS (booleans 0/1).
 
     Roles (functions of the state): phase 4 (fallen) below y_fall, else 2 with both feet
-    loaded, 1 with one, 3 with none; stance leg the loaded foot in SS, the rear foot in DS,
+    in contact (contact function <= 0), 1 with one, 3 with none; stance leg the loaded foot in SS, the rear foot in DS,
     the lower one otherwise; leading leg the front foot in DS, −1 otherwise. Touch-down and
     lift-off indicator: the larger of the feet's contact functions (plant.contact.contact_gap),
     negative exactly in double support.
@@ -126,14 +126,16 @@ def fill_outputs(hs, P, out):
         out[O_L + i] = math.hypot(x - xf, y - yf)      # virtual-leg length, eq. (3)
         out[O_C + i] = xf
         out[O_FOOT_Y + i] = yf
-        out[O_CONTACT + i] = 1.0 if D[D_FN + i] > 0.0 else 0.0
+        out[O_CONTACT + i] = 1.0 if D[D_GAP + i] <= 0.0 else 0.0
         out[O_FN + i] = D[D_FN + i]
         out[O_FT + i] = D[D_FT + i]
         out[O_STICK + i] = D[D_STICK + i]
         out[O_KNEE_TORQUE + i] = D[D_TKNEE + i]
         out[O_ZETA + i] = u[U_ZETA + i]
         out[O_BETA_EQ + i] = u[U_BEQ + i]
-    loaded_l, loaded_r = D[D_FN] > 0.0, D[D_FN + 1] > 0.0
+    # in contact where the contact function is <= 0 (the normal force >= 0): exactly where
+    # the event indicators below have crossed, so a located touch-down is seen at its point
+    loaded_l, loaded_r = D[D_GAP] <= 0.0, D[D_GAP + 1] <= 0.0
     if y < P[P_YFALL]:
         phase = PHASE_FALLEN
     elif loaded_l and loaded_r:
@@ -260,7 +262,7 @@ class BipedSimulator:
                  beta_eq_right: float):
         """Actual knee stiffness (N m/rad, in [0, ζ0 + 1000]) and equilibrium angle (rad)
         of each knee, as the knee actuator realises them; held until the next call."""
-        hi = self.params.zeta0 + ZETA_MAX_EXTRA
+        hi = self.params.zeta0 + U_MAX   # Sec. VII-B: ζ ∈ [0, ζ0 + 1000] N m/rad
         for name, v in (("zeta_left", zeta_left), ("zeta_right", zeta_right)):
             v = check_finite(name, v)
             if not 0.0 <= v <= hi:

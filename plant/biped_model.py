@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .codes import LEFT, RIGHT  # noqa: F401 (the leg indices of the state layout)
 from ._jit import njit
 from .contact import (
     ContactParams,
@@ -41,7 +42,6 @@ from .contact import (
 from .dc_motor import MOTOR_SIZE, DcMotorParams, motor_output
 from .params import G_EARTH, ParameterError, check_finite, check_positive
 
-LEFT, RIGHT = 0, 1
 NQ = 6
 NS = 2 * NQ + 2           # q, dq, z_l, z_r
 IX, IY, ITH, IBE = 0, 1, 2, 4   # θ_i at ITH + i, β_i at IBE + i

@@ -14,13 +14,14 @@ from dataclasses import fields
 import numpy as np
 
 from .biped import OUTPUTS as BIPED_OUTPUTS
-from .biped import PHASE_FALLEN, BipedSimulator, standing_state
+from .biped import BipedSimulator, standing_state
 from .biped_model import BipedParams
 from .component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Component,
                         ComponentError, boolean, integer, real, string)
 from .contact import ContactParams
 from .dc_motor import DcMotorParams
-from .ideal_actuator import LEGS, IdealActuatorParams, IdealKneeActuator
+from .codes import LEGS, PHASE_FALLEN
+from .ideal_actuator import IdealActuatorParams, IdealKneeActuator
 from .params import PAPER_SSLIP, SLOW_GAIT_START, SslipParams, check_alpha0, check_positive
 from .sslip import SslipSimulator
 from .sslip_kernel import OUTPUT_NAMES

@@ -22,7 +22,8 @@ the knee angle is taken as β(t_k) + dβ(t_k)·s, from the plant's angle and rat
 step start.
 
 The state of both knees is one flat float64 array (layout ``STATE_*``), so a snapshot is a
-copy of it. Arrays of shape (2,) hold the two knees in the order of :data:`LEGS`.
+copy of it. Arrays of shape (2,) hold the two knees in the order of
+:data:`plant.codes.LEGS`.
 """
 from __future__ import annotations
 
@@ -31,19 +32,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import ParameterError
+from .params import PAPER_SSLIP, ParameterError
 
-LEGS = ("left", "right")
-ZETA0_SSLIP = 175.0  # N m/rad; Sec. IV: ζ̃ = 0.224 → ζ0 ≈ 175 N m/rad
+# The stiffness range: ζ0 + u ≤ ζ0 + U_MAX (Sec. VII-B: u ∈ [−ζ0, 1000] N m/rad for the
+# biped; the S-SLIP takes the same upper bound) and, for the S-SLIP, ζ ≥ 1 % of ζ0 (Sec. III
+# asks only 0 < ζ0 + u).
+U_MAX = 1000.0               # N m/rad
+ZETA_MIN_FRACTION = 0.01
 
 
 @dataclass(frozen=True)
 class IdealActuatorParams:
-    """Parameters of the ideal knee actuator, SI units; validated on construction."""
+    """Parameters of the ideal knee actuator, SI units; validated on construction. Defaults:
+    the paper's S-SLIP (Sec. IV, ζ0 = 0.224 m g L0)."""
 
-    zeta0: float = ZETA0_SSLIP
-    zeta_min: float = 0.01 * ZETA0_SSLIP
-    zeta_max: float = ZETA0_SSLIP + 1000.0
+    zeta0: float = PAPER_SSLIP.zeta0
+    zeta_min: float = ZETA_MIN_FRACTION * PAPER_SSLIP.zeta0
+    zeta_max: float = PAPER_SSLIP.zeta0 + U_MAX
     tau: float = 0.0
 
     def __post_init__(self):

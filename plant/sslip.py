@@ -15,9 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import sslip_kernel as k
+from .codes import LEFT, RIGHT
 from .params import SslipParams, check_alpha0, check_finite, check_positive
 
-LEFT, RIGHT = 0, 1
+HALF_PI = 0.5 * math.pi
 
 
 ENERGY_NAMES = ("E_kin", "E_grav", "E_spring", "E_total")
@@ -93,6 +94,17 @@ class SslipSimulator:
     def set_alpha0_next(self, alpha0: float):
         """Angle of attack for the touch-down after the next lift-off (latched there)."""
         self.hs[k.H_ALPHA_NEXT] = check_alpha0(alpha0)
+
+    def set_inputs(self, zeta_left: float, zeta_right: float, alpha0_next: float):
+        """All inputs at once (a co-simulation step): knee stiffness ζ_i > 0 (Sec. III) and
+        the next angle of attack in (0, π/2); the checks of the single setters, in floats."""
+        if zeta_left > 0.0 and zeta_right > 0.0 and 0.0 < alpha0_next < HALF_PI and \
+                zeta_left < math.inf and zeta_right < math.inf:
+            hs = self.hs
+            hs[k.H_ZETA_L], hs[k.H_ZETA_R], hs[k.H_ALPHA_NEXT] = zeta_left, zeta_right, alpha0_next
+            return
+        self.set_knee_stiffness(zeta_left, zeta_right)   # raises, naming the bad input
+        self.set_alpha0_next(alpha0_next)
 
     # --- running ------------------------------------------------------------------------
     def advance(self, t_end: float, stop_after_vlo: bool = False,

@@ -18,10 +18,11 @@ import numpy as np
 from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from ._jit import njit
+from .codes import PHASE_DS, PHASE_FALLEN, PHASE_FLIGHT, PHASE_SS, PHASE_STOPPED
 
 # --- layout of the hybrid state array hs -----------------------------------------------
 H_T, H_X, H_Y, H_VX, H_VY = 0, 1, 2, 3, 4
-H_PHASE = 5          # PHASE_* below
+H_PHASE = 5          # PHASE_* of plant.codes
 H_STANCE = 6         # physical index (0 left, 1 right) of leg 1: stance in SS, trailing in DS
 H_C1, H_C2 = 7, 8    # foot of leg 1, foot of leg 2 (leading, DS only)
 H_ALPHA = 9          # angle of attack latched for the next touch-down (rad)
@@ -36,8 +37,6 @@ HS_SIZE = 18
 
 # --- layout of the parameter array P (SslipParams.kernel_array) --------------------------
 P_M, P_G, P_LAM1, P_LAM2, P_BETA0, P_L0, P_BETA_FALL, P_RTOL, P_ATOL = range(9)
-
-PHASE_SS, PHASE_DS, PHASE_FLIGHT, PHASE_FALLEN, PHASE_STOPPED = 1, 2, 3, 4, 5
 
 # --- event codes -----------------------------------------------------------------------
 EV_NONE = 0

@@ -50,7 +50,7 @@ runs all sub-steps of both knees on one flat float64 state array (layout ``STATE
 snapshot is a copy of that array; inside an FMU the same code runs as plain Python unless
 VSKWALK_FMU_NUMBA=1 (plant/_jit.py), with the same numbers.
 
-Arrays of shape (2,) hold the two knees in the order of :data:`LEGS`.
+Arrays of shape (2,) hold the two knees in the order of :data:`plant.codes.LEGS`.
 """
 from __future__ import annotations
 
@@ -60,7 +60,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from ._jit import njit
-from .ideal_actuator import LEGS, StateView, knee_pair
+from .ideal_actuator import StateView, knee_pair
 from .params import ParameterError
 
 TWO_PI = 2.0 * math.pi

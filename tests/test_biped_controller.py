@@ -6,17 +6,14 @@ import numpy as np
 import pytest
 
 from controller.biped_controller import (
-    LEFT,
-    PHASE_DS,
-    PHASE_FLIGHT,
-    PHASE_SS,
-    RIGHT,
     BipedController,
     BipedControlParams,
     retraction,
     rho_of_alpha,
+    swing_posture,
 )
 from controller.min_jerk import min_jerk, min_jerk_piece, min_jerk_shape
+from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT
 
 DEG = math.pi / 180
 
@@ -147,11 +144,26 @@ def test_swing_commands_and_hip_sign():
     assert out.hip_torque == pytest.approx(-cp.tau_max)
 
 
+def test_swing_posture_is_the_controllers_own_swing_reference():
+    """The biped's start puts the swing leg where the controller commands it (no jump at
+    t = 0): swing_posture gives update's θ*, θ̇* and β* at the same stance angle and rate."""
+    from controller.biped_controller import alpha_rate
+    cp = BipedControlParams(stiffness_control=False)
+    c = BipedController(cp)
+    c.start_single_support(LEFT, 76 * DEG, -28.3 * DEG, 0.0)
+    v = sensors(alpha_l=90 * DEG)                      # VLO: the left foot under the hip
+    out = c.update(v)
+    dalpha = alpha_rate(v["x"], v["y"], v["vx"], v["vy"], v["c_left"])
+    theta, dtheta, beta, _ = swing_posture(cp, 76 * DEG, -28.3 * DEG, 90 * DEG, dalpha)
+    assert (theta, dtheta, beta) == pytest.approx((out.theta_ref, out.dtheta_ref, out.beta_ref),
+                                                  rel=1e-12)
+
+
 def test_stiffness_law_on_stance_knee_only_and_bounds():
-    from orchestration.biped_walk import StepData, fit_step_reference
+    from controller.biped_reference import StepData, fit_step_reference
     s = np.linspace(-0.27, 0.25, 300)
     step = StepData(s, 0.97 + 0.01 * np.cos(np.pi * s / 0.26), 0.8 + 0 * s, -0.27, 0.52,
-                    74 * DEG, 0.98)
+                    74 * DEG)
     ref, _ = fit_step_reference(step, 4)
     c = BipedController(BipedControlParams(), ref)
     c.start_single_support(LEFT, 75 * DEG, -28.3 * DEG, 0.0)

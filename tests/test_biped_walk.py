@@ -7,17 +7,11 @@ import math
 import numpy as np
 import pytest
 
+from controller.biped_reference import IMPACT_WINDOW
 from orchestration import biped_walk as bw
-
-from orchestration.biped_walk import (
-    PASSIVE_START,
-    footfalls,
-    passive_reference,
-    run_passive,
-    run_walk,
-    step_table,
-    summarize,
-)
+from orchestration.biped_analysis import footfalls, step_table, summarize, vlo_times
+from orchestration.biped_walk import passive_reference, run_passive, run_walk
+from plant.biped_start import PASSIVE_START
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +39,7 @@ def test_passive_walks_and_slows_down(passive):
     assert all(0.4 < s["length"] < 0.6 for s in steps)
     assert np.min(passive.data["plant.y"]) > 0.9
     # VLO events detected, one per step
-    assert len(bw.vlo_times(passive.data)) >= len(steps)
+    assert len(vlo_times(passive.data)) >= len(steps)
 
 
 def test_reference_fit_error_reported(reference):
@@ -59,7 +53,7 @@ def test_reference_fit_error_reported(reference):
     assert rep["vx_fit_error_max"] < 0.1
     assert 0.45 < ref.step_length < 0.6
     # the impact: ẋ drops by ≈ 0.23 m/s within the first 10 % of the step
-    assert 0.1 < ref.v_jump < 0.4 and 0.0 <= ref.v_jump_phase < bw.IMPACT_WINDOW
+    assert 0.1 < ref.v_jump < 0.4 and 0.0 <= ref.v_jump_phase < IMPACT_WINDOW
     # the closing: the series fits y − Δy (θ − ½), so against the raw step its error is
     # |Δy|/2 at the step's ends, give or take the series' own error
     jump, e = abs(rep["y_closing_jump"]), rep["y_fit_error_max"]
@@ -130,15 +124,16 @@ def assert_cosim_equals_monolithic(co, mono, stop_reason="stop_time"):
 
 @pytest.mark.parametrize("locate", [True, False], ids=["located", "grid"])
 def test_passive_cosimulation_equals_the_monolithic_run(fmu_dir, locate):
-    """Three FMUs under the master vs the monolithic mirror (orchestration.monolithic.
-    BipedLoop) with touch-downs and lift-offs located by rollback or logged at the grid."""
+    """Three FMUs under the master vs the same components in-process (the monolithic run,
+    backend "local") with touch-downs and lift-offs located by rollback or logged at the
+    grid."""
     T = 0.8
     co = bw.run_cosim(fmu_dir, bw.PASSIVE_CONTROL, stop_time=T, locate_events=locate)
     mono = bw.run_passive(stop_time=T, locate_events=locate)
     assert_cosim_equals_monolithic(co, mono)
     touchdowns = [e.time for e in co.events if e.indicator == "ev_touchdown"]
     assert touchdowns, "the master logs the first touch-down"
-    first = bw.footfalls(mono.data)[0][0]
+    first = footfalls(mono.data)[0][0]
     if locate:   # a located event adds a point: the footfall is on it
         assert first in mono["time"] and abs(touchdowns[0] - first) <= EVENT_TOL
     else:

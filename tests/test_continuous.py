@@ -13,12 +13,12 @@ from orchestration.gait_switch import SYSTEM
 from orchestration.master import run
 from orchestration.system import load_system
 from plant import sslip_kernel as k
-from plant.params import SslipParams
+from plant.params import PAPER_SSLIP, SLOW_GAIT_START
 from plant.sslip import SslipSimulator
 
-PARAMS = SslipParams.from_normalised(0.224, math.radians(170))
-VLO = (0.9617184088363573, 0.8073701987236002, 0.0)
-ALPHA0 = math.radians(70)
+PARAMS = PAPER_SSLIP
+VLO = (SLOW_GAIT_START.y0, SLOW_GAIT_START.vx0, SLOW_GAIT_START.vy0)
+ALPHA0 = SLOW_GAIT_START.alpha0
 
 
 @pytest.fixture(scope="module")

@@ -349,7 +349,7 @@ def test_reference_record_round_trip_keeps_the_impact_term(refs):
 
 def test_step_fit_recovers_a_known_impact(refs):
     """Synthetic step: a smooth series plus J·g(θ; θ_j, w) with θ_j on the sample grid."""
-    from orchestration.biped_walk import StepData, fit_step_reference
+    from controller.biped_reference import StepData, fit_step_reference
     L, s_td, n = 0.5, -0.25, 600
     theta = np.arange(n) / n
     rng = np.random.default_rng(3)
@@ -359,7 +359,7 @@ def test_step_fit_recovers_a_known_impact(refs):
         [impact_saw(t, true_phase, true_width)[0] for t in theta])
     y = 0.98 + 0.01 * np.cos(2 * np.pi * theta)
     alpha = math.acos(-s_td / 1.0)
-    ref, rep = fit_step_reference(StepData(s_td + theta * L, y, vx, s_td, L, alpha, 1.0), 10)
+    ref, rep = fit_step_reference(StepData(s_td + theta * L, y, vx, s_td, L, alpha), 10)
     assert ref.v_jump == pytest.approx(true_j, abs=1e-9)
     assert ref.v_jump_phase == pytest.approx(true_phase, abs=1e-12)
     assert ref.v_jump_width == true_width

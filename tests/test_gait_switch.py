@@ -139,3 +139,10 @@ def test_cli_gait_switch_json_and_files(tmp_path, capsys):
     for name in ("results.csv", "events.csv", "fig4_hip.png", "fig5_inputs_errors.png",
                  "fig6_energy.png"):
         assert (tmp_path / name).stat().st_size > 100
+
+
+def test_events_are_located_in_few_iterations(cosim):
+    """The plant reports the event times it located itself (hint "event_time" in the system
+    file) and the controller's switching surface is smooth: no bisection marathons."""
+    iterations = [e.iterations for e in cosim.events]
+    assert np.median(iterations) <= 8 and max(iterations) <= 20

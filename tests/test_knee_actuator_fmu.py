@@ -140,21 +140,22 @@ def test_fmu_is_direct_feedthrough_when_ideal(fmu):
     instance, vr = fmu
     _initialize(instance, vr)
     instance.setReal([vr["zeta_cmd_left"], vr["beta_eq_cmd_right"]], [5000.0, 2.5])
-    assert instance.getReal([vr["zeta_left"], vr["beta_eq_right"]]) == [1175.0, 2.5]
+    assert instance.getReal([vr["zeta_left"], vr["beta_eq_right"]]) == [
+        IdealActuatorParams().zeta_max, 2.5]
 
 
 def test_fmu_with_lag_is_not_feedthrough(fmu):
     instance, vr = fmu
     _initialize(instance, vr, tau=0.1)
     instance.setReal([vr["zeta_cmd_left"]], [500.0])
-    assert instance.getReal([vr["zeta_left"]]) == [175.0]
+    assert instance.getReal([vr["zeta_left"]]) == [IdealActuatorParams().zeta0]
 
 
 @pytest.mark.parametrize("tau", [0.0, 0.01])
 def test_fmu_reproduces_the_model_exactly(fmu, tau):
     instance, vr = fmu
     _initialize(instance, vr, tau=tau)
-    model = actuator(tau=tau)
+    model = actuator(tau=tau, zeta_cmd=[IdealActuatorParams().zeta0] * 2)   # the FMU's start
     h = 1e-3
     for k in range(40):
         t = k * h

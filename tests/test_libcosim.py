@@ -20,13 +20,14 @@ from fmus.build import build_fmu, build_fmus
 from orchestration.libcosim_host import LibcosimError, run_libcosim
 from orchestration.master import run
 from orchestration.system import system_from_dict
+from plant.params import PAPER_SSLIP
 
 pytest.importorskip("libcosimpy")
 
 FIXTURES = Path(__file__).parent / "fixtures"
 STEP, STOP = 1e-3, 0.6
 TRAJECTORY = ("x", "y", "vx", "vy")
-ZETA0, AMPLITUDE, OMEGA = 175.12624618997805, 20.0, 7.0
+ZETA0, AMPLITUDE, OMEGA = PAPER_SSLIP.zeta0, 20.0, 7.0
 
 
 @pytest.fixture(scope="module")
