@@ -6,7 +6,7 @@ Sampled data: :meth:`BipedController.update` is called once per communication po
 the plant's outputs (names as in docs/biped.md, see ``INPUT_NAMES``) and returns the knee
 stiffness/equilibrium commands per physical knee and the hip-torque command, held until
 the next point. The controller's fields are immutable values (frozen parameters and reference,
-numbers), so ``copy.copy`` is a complete copy and ``snapshot``/``restore`` save its state.
+numbers), so ``copy.copy`` is a complete copy (``controller.plain_state``).
 
 Conventions (plant: docs/biped.md):
 
@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT
 from plant.ideal_actuator import U_MAX
 
+from .plain_state import PlainState
 from .min_jerk import min_jerk, min_jerk_piece
 from .references import FourierReference
 from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
@@ -166,11 +167,10 @@ def alpha_rate(x, y, vx, vy, c) -> float:
 
 
 @dataclass
-class BipedController:
+class BipedController(PlainState):
     """Sec. VI controller; ``reference`` (FourierReference in s = x − c_last) is needed only
     when ``params.stiffness_control`` is on. Every field is an immutable value, so
-    ``copy.copy`` (and ``copy.deepcopy``, the same) is complete and independent;
-    :meth:`snapshot` / :meth:`restore` save and restore the state."""
+    ``copy.copy`` (and ``copy.deepcopy``, the same) is complete and independent."""
 
     params: BipedControlParams = BipedControlParams()
     reference: FourierReference | None = None
@@ -187,22 +187,6 @@ class BipedController:
         self._law = self.params.law()
         if self.params.stiffness_control and self.reference is None:
             raise ValueError("stiffness control needs a reference")
-
-    def __copy__(self):
-        twin = BipedController.__new__(BipedController)
-        twin.__dict__.update(self.__dict__)
-        return twin
-
-    def __deepcopy__(self, memo):
-        return self.__copy__()
-
-    def snapshot(self) -> tuple:
-        """The whole state as an immutable, picklable tuple of (field, value) pairs;
-        :meth:`restore` returns to it any number of times."""
-        return tuple(self.__dict__.items())
-
-    def restore(self, snap: tuple) -> None:
-        self.__dict__.update(snap)
 
     # --- initialisation ---------------------------------------------------------------
     def start_single_support(self, stance: int, alpha_lo: float, theta_lo: float,

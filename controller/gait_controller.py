@@ -22,6 +22,7 @@ from itertools import pairwise
 
 from plant.codes import LEFT, PHASE_DS, PHASE_SS
 
+from .plain_state import PlainState
 from .references import FourierReference, blend
 from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
 
@@ -95,11 +96,10 @@ class ControlOutput:
 
 
 @dataclass
-class StiffnessController:
+class StiffnessController(PlainState):
     """Sampled-data controller. Its fields are immutable values (the law and the schedule
     are frozen, the rest numbers), so ``copy.copy`` is a complete, independent copy (also
-    what ``copy.deepcopy`` returns), and :meth:`snapshot` / :meth:`restore` save and
-    restore its state."""
+    what ``copy.deepcopy`` returns)."""
 
     law: LawParams
     schedule: GaitSchedule
@@ -108,22 +108,6 @@ class StiffnessController:
     last_footfall: float = math.nan
     footfalls: int = 0
     enabled: bool = True
-
-    def __copy__(self):
-        twin = StiffnessController.__new__(StiffnessController)
-        twin.__dict__.update(self.__dict__)
-        return twin
-
-    def __deepcopy__(self, memo):
-        return self.__copy__()
-
-    def snapshot(self) -> tuple:
-        """The whole state as an immutable, picklable tuple of (field, value) pairs;
-        :meth:`restore` returns to it any number of times."""
-        return tuple(self.__dict__.items())
-
-    def restore(self, snap: tuple) -> None:
-        self.__dict__.update(snap)
 
     def weight(self, blend_k=None) -> float:
         """Weight of the next gait after k footfalls of the blend (default: the current k)."""

@@ -25,7 +25,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                        fmi2ValueReference)
 from fmpy.logging import addLoggerProxy
 
-from .protocol import InstanceError, Terminated
+from .protocol import InstanceError, Terminated, store, value_slots
 
 STATUS_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 # FMI type -> (ctypes element, getter, setter)
@@ -189,7 +189,8 @@ class FmiInstance:
                 vrs = (fmi2ValueReference * len(group))(
                     *[self.variables[n].valueReference for n in group])
                 readers.append((self._raw[getter], getter, vrs, len(group),
-                                (element * len(group))(), _slots([names.index(n) for n in group])))
+                                (element * len(group))(),
+                                value_slots([names.index(n) for n in group])))
         return readers
 
     def connect_inputs(self, links: list) -> None:
@@ -244,11 +245,7 @@ class FmiInstance:
     def _read(self, readers, values: list) -> list:
         for function, name, vrs, count, buffer, slots in readers:
             self._status(name, function(self.handle, vrs, count, buffer))
-            if isinstance(slots, slice):
-                values[slots] = buffer[:]
-            else:
-                for position, value in zip(slots, buffer):
-                    values[position] = value
+            store(values, slots, buffer[:])
         return values
 
     def pull_inputs(self, again: bool = True) -> None:
@@ -319,13 +316,6 @@ class FmiInstance:
             if self.failed_status != fmi2Fatal:
                 _quietly(lambda: self.fmu.fmi2FreeInstance(self.handle))
         _LOG_SINKS.pop(self._environment, None)
-
-
-def _slots(positions: list[int]):
-    """A slice where the positions are consecutive (one list assignment), else the list."""
-    if positions == list(range(positions[0], positions[0] + len(positions))):
-        return slice(positions[0], positions[0] + len(positions))
-    return positions
 
 
 def _quietly(action) -> None:

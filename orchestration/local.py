@@ -14,7 +14,7 @@ from controller.components import BipedControllerComponent, StiffnessControllerC
 from plant.component import OUTPUT, STRING, Component
 from plant.components import BipedPlantComponent, KneeActuatorComponent, SslipPlantComponent
 
-from .protocol import InstanceError, Terminated
+from .protocol import InstanceError, Terminated, store, value_slots
 
 #: model name (= FMU file stem) -> component class
 COMPONENTS: dict[str, type[Component]] = {cls.model_name: cls for cls in (
@@ -87,11 +87,8 @@ class LocalInstance:
         readers = []
         for fmi_type in {self._variables[n][1].type: None for n in subset}:
             group = [n for n in subset if self._variables[n][1].type == fmi_type]
-            positions = [names.index(n) for n in group]
-            consecutive = positions == list(range(positions[0], positions[0] + len(group)))
             readers.append((tuple(self._variables[n][0] for n in group), fmi_type,
-                            slice(positions[0], positions[0] + len(group)) if consecutive
-                            else positions))
+                            value_slots([names.index(n) for n in group])))
         return readers
 
     def connect_inputs(self, links: list) -> None:
@@ -131,11 +128,7 @@ class LocalInstance:
         get = self.component.get
         try:
             for indices, fmi_type, slots in readers:
-                if isinstance(slots, slice):
-                    values[slots] = get(indices, fmi_type)
-                else:
-                    for position, value in zip(slots, get(indices, fmi_type)):
-                        values[position] = value
+                store(values, slots, get(indices, fmi_type))
         except Exception as error:
             raise self._failure("get", error) from error
         return values

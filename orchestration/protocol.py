@@ -24,6 +24,23 @@ which the instance wants to stop raises :class:`Terminated`.
 from __future__ import annotations
 
 
+def value_slots(positions: list[int]):
+    """Where a group of values read together goes in ``instance.values``: a slice where the
+    positions are consecutive (one list assignment), else the positions."""
+    if positions == list(range(positions[0], positions[0] + len(positions))):
+        return slice(positions[0], positions[0] + len(positions))
+    return positions
+
+
+def store(values: list, slots, group) -> None:
+    """Put the ``group`` of values read together at its ``slots`` (see value_slots)."""
+    if isinstance(slots, slice):
+        values[slots] = group
+    else:
+        for position, value in zip(slots, group):
+            values[position] = value
+
+
 class InstanceError(RuntimeError):
     """A call on an instance failed; ``fatal`` if the instance is unusable afterwards."""
 

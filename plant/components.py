@@ -135,13 +135,7 @@ class SslipPlantComponent(Component):
         self["event_time"] = math.nan
 
     def compute_outputs(self):
-        store, values = self.values, self.sim.output_array().tolist()
-        for i, j in _SSLIP_REAL_SLOTS:
-            store[i] = values[j]
-        for i, j in _SSLIP_INTEGER_SLOTS:
-            store[i] = int(values[j])
-        for i, j in _SSLIP_BOOLEAN_SLOTS:
-            store[i] = values[j] != 0.0
+        _SSLIP_OUTPUTS.publish(self.values, self.sim.output_array())
 
     def compute_feedthrough(self):
         zeta = (self["zeta_left"], self["zeta_right"])
@@ -174,17 +168,29 @@ class SslipPlantComponent(Component):
                            beta_fall=self["beta_fall"])
 
 
-def _slots(component, table, names) -> tuple:
-    """(variable index, index in the model's output array ordered as ``table``)."""
-    return tuple((component.index[n], table.index(n)) for n in names)
+class OutputMap:
+    """Where a model's output array (one float per output, in the order ``table``) goes in a
+    component's values, converted to each output's declared type."""
+
+    def __init__(self, component: type[Component], table):
+        table = list(table)
+        self.slots = {fmi_type: tuple((i, table.index(v.name))
+                                      for i, v in enumerate(component.variables)
+                                      if v.causality == OUTPUT and v.type == fmi_type
+                                      and v.name in table)
+                      for fmi_type in (REAL, INTEGER, BOOLEAN)}
+
+    def publish(self, store: list, array) -> None:
+        values = array.tolist()
+        for i, j in self.slots[REAL]:
+            store[i] = values[j]
+        for i, j in self.slots[INTEGER]:
+            store[i] = int(values[j])
+        for i, j in self.slots[BOOLEAN]:
+            store[i] = values[j] != 0.0
 
 
-_SSLIP_REAL_SLOTS = _slots(SslipPlantComponent, OUTPUT_NAMES,
-                           [n for n, _, _ in SSLIP_REAL_OUTPUTS])
-_SSLIP_INTEGER_SLOTS = _slots(SslipPlantComponent, OUTPUT_NAMES,
-                              [n for n, _ in SSLIP_INTEGER_OUTPUTS])
-_SSLIP_BOOLEAN_SLOTS = _slots(SslipPlantComponent, OUTPUT_NAMES,
-                              [f"contact_{leg}" for leg in LEGS])
+_SSLIP_OUTPUTS = OutputMap(SslipPlantComponent, OUTPUT_NAMES)
 
 
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------
@@ -503,13 +509,7 @@ class BipedPlantComponent(Component):
         self._apply_inputs()
 
     def compute_outputs(self):
-        store, values = self.values, self.sim.output_array().tolist()
-        for i, j in _BIPED_REAL_SLOTS:
-            store[i] = values[j]
-        for i, j in _BIPED_INTEGER_SLOTS:
-            store[i] = int(values[j])
-        for i, j in _BIPED_BOOLEAN_SLOTS:
-            store[i] = values[j] != 0.0
+        _BIPED_OUTPUTS.publish(self.values, self.sim.output_array())
 
     def compute_feedthrough(self):
         self._apply_inputs()
@@ -540,8 +540,4 @@ class BipedPlantComponent(Component):
 
 _BIPED_NAMES = [name for name, _ in BIPED_OUTPUTS]
 _BIPED_PHASE = _BIPED_NAMES.index("phase")
-_BIPED_REAL_SLOTS, _BIPED_INTEGER_SLOTS, _BIPED_BOOLEAN_SLOTS = (
-    _slots(BipedPlantComponent, _BIPED_NAMES,
-           [v.name for v in BipedPlantComponent.variables
-            if v.causality == OUTPUT and v.type == fmi_type])
-    for fmi_type in (REAL, INTEGER, BOOLEAN))
+_BIPED_OUTPUTS = OutputMap(BipedPlantComponent, _BIPED_NAMES)

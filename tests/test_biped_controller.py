@@ -188,13 +188,14 @@ def test_stiffness_law_on_stance_knee_only_and_bounds():
     assert out.zeta_left == out.zeta_right == pytest.approx(196.6) and out.u_left == 0.0
 
 
-def test_copies_and_snapshots_are_complete_and_independent():
-    """The FMU updates a copy at every sample and rolls back to snapshots: a copy's updates
-    leave the original alone, a snapshot restores the state any number of times."""
+def test_copies_are_complete_and_independent():
+    """The component updates a copy at every sample and keeps committed controllers for
+    rollback: a copy's updates leave the original alone, so a kept controller restores the
+    state any number of times."""
     import copy
     c = passive()
     c.start_single_support(RIGHT, 74 * DEG, -28 * DEG, 0.3)
-    snap = c.snapshot()
+    kept = copy.copy(c)
     walk = [sensors(alpha_l=60 * DEG, alpha_r=99 * DEG, cl=False, cr=True, c_l=-0.2, x=0.5),
             sensors(alpha_l=72 * DEG, alpha_r=99 * DEG, cl=True, cr=True, c_l=0.8, x=0.55),
             sensors(alpha_l=72 * DEG, alpha_r=100 * DEG, cl=True, cr=False, c_l=0.8, x=0.6)]
@@ -202,8 +203,8 @@ def test_copies_and_snapshots_are_complete_and_independent():
     outs = [twin.update(v) for v in walk]
     assert (twin.steps, twin.stance, twin.c_last) == (1, LEFT, 0.8)
     assert (c.steps, c.stance, c.c_last, c.phase) == (0, RIGHT, 0.3, PHASE_SS)
-    assert copy.deepcopy(twin).snapshot() == twin.snapshot()
+    assert vars(copy.deepcopy(twin)) == vars(twin)
     for _ in range(2):
-        twin.restore(snap)
-        assert twin.snapshot() == snap
+        twin = copy.copy(kept)
+        assert vars(twin) == vars(kept)
         assert [twin.update(v) for v in walk] == outs

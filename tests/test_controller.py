@@ -246,20 +246,21 @@ def _sslip_inputs(x, feet, phase=1):
     return (x, 0.95, 0.8, 0.0, phase, 0, list(feet))
 
 
-def test_copies_and_snapshots_are_complete_and_independent(refs, law):
-    """The FMU updates a copy at every sample and rolls back to snapshots: a copy's updates
-    leave the original alone, a snapshot restores the state any number of times."""
+def test_copies_are_complete_and_independent(refs, law):
+    """The component updates a copy at every sample and keeps committed controllers for
+    rollback: a copy's updates leave the original alone, so a kept controller restores the
+    state any number of times."""
     ctrl = StiffnessController(law, GaitSchedule([refs["slow"], refs["fast"]], [0.5]))
     ctrl.update(*_sslip_inputs(0.0, [0.0]))
-    snap = ctrl.snapshot()
+    kept = copy.copy(ctrl)
     twin = copy.copy(ctrl)
     outs = [twin.update(*_sslip_inputs(c + 0.01, [c])) for c in (0.44, 0.88, 1.32)]
     assert (twin.footfalls, twin.blend_k) == (3, 2)
     assert (ctrl.footfalls, ctrl.blend_k, ctrl.last_footfall) == (0, 0, 0.0)
-    assert copy.deepcopy(twin).snapshot() == twin.snapshot()
+    assert vars(copy.deepcopy(twin)) == vars(twin)
     for _ in range(2):
-        twin.restore(snap)
-        assert twin.snapshot() == snap
+        twin = copy.copy(kept)
+        assert vars(twin) == vars(kept)
         assert [twin.update(*_sslip_inputs(c + 0.01, [c])) for c in (0.44, 0.88, 1.32)] == outs
     # shared parts are immutable, also in a pickled FMU state
     for c in (ctrl, pickle.loads(pickle.dumps(ctrl))):
