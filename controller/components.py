@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+from operator import attrgetter
 from pathlib import Path
 
 from plant.component import (INPUT, OUTPUT, PARAMETER, ComponentError, SampledController,
@@ -64,10 +65,8 @@ STIFFNESS_INTEGER_OUTPUTS = [
     ("regime", "regime", "0 off, 1 height control (17), 2 velocity control (18), 3 DS (19)"),
     ("segment", "segment", "index of the gait segment being walked (0 = first gait)"),
 ]
-_STIFFNESS_REAL_NAMES = tuple(name for name, *_ in STIFFNESS_REAL_OUTPUTS)
-_STIFFNESS_REAL_FIELDS = tuple(field for _, field, *_ in STIFFNESS_REAL_OUTPUTS)
-_STIFFNESS_INTEGER_NAMES = tuple(name for name, *_ in STIFFNESS_INTEGER_OUTPUTS)
-_STIFFNESS_INTEGER_FIELDS = tuple(field for _, field, _ in STIFFNESS_INTEGER_OUTPUTS)
+_STIFFNESS_REAL_FIELDS = attrgetter(*(field for _, field, *_ in STIFFNESS_REAL_OUTPUTS))
+_STIFFNESS_INTEGER_FIELDS = attrgetter(*(field for _, field, _ in STIFFNESS_INTEGER_OUTPUTS))
 _ALL_INPUTS = None   # outputs depend on every input
 
 
@@ -164,9 +163,11 @@ class StiffnessControllerComponent(SampledController):
         return controller.update(*inputs)
 
     def publish_output(self, out):
-        self.publish(_STIFFNESS_REAL_NAMES, [float(getattr(out, f)) for f in _STIFFNESS_REAL_FIELDS])
-        self.publish(_STIFFNESS_INTEGER_NAMES,
-                     [int(getattr(out, f)) for f in _STIFFNESS_INTEGER_FIELDS])
+        store = self.values
+        for i, value in zip(_STIFFNESS_REAL_SLOTS, _STIFFNESS_REAL_FIELDS(out)):
+            store[i] = float(value)
+        for i, value in zip(_STIFFNESS_INTEGER_SLOTS, _STIFFNESS_INTEGER_FIELDS(out)):
+            store[i] = int(value)
 
     def _law(self) -> LawParams:
         return LawParams(self["m"], self["g"], self["lam1"], self["lam2"], self["beta0"],
@@ -209,18 +210,6 @@ BIPED_INTEGERS = [
     ("ctrl_stance", "stance_leg", "stance (SS) / trailing (DS) leg, 0 left 1 right"),
     ("regime", "regime", "stiffness-law regime: 0 off, 1 height, 2 velocity, 3 DS"),
     ("steps", "steps", "touch-downs counted")]
-
-
-def biped_published_outputs(out) -> dict:
-    """The BipedController's outputs for a ``BipedControlOutput``: undefined values (NaN: no
-    reference, no hip reference in DS) are published as 0."""
-    values = {}
-    for name, field, _, _ in BIPED_COMMANDS:
-        value = float(getattr(out, field))
-        values[name] = value if math.isfinite(value) else 0.0
-    for name, field, _ in BIPED_INTEGERS:
-        values[name] = int(getattr(out, field))
-    return values
 
 
 def _biped_input_unit(name: str) -> str:
@@ -288,8 +277,12 @@ class BipedControllerComponent(SampledController):
         return controller.update(inputs)
 
     def publish_output(self, out):
-        for name, value in biped_published_outputs(out).items():
-            self[name] = value
+        """Undefined values (NaN: no reference, no hip reference in DS) are published as 0."""
+        store = self.values
+        for i, value in zip(_BIPED_COMMAND_SLOTS, _BIPED_COMMAND_FIELDS(out)):
+            store[i] = value if math.isfinite(value) else 0.0
+        for i, value in zip(_BIPED_INTEGER_SLOTS, _BIPED_INTEGER_FIELDS(out)):
+            store[i] = int(value)
 
     def _params(self) -> BipedControlParams:
         return BipedControlParams(kp_hip=self["kp_hip"], kd_hip=self["kd_hip"], mu=self["mu"],
@@ -304,3 +297,13 @@ class BipedControllerComponent(SampledController):
                                      "gait reference (JSON of a FourierReference)")
             return None
         return reference_from_record(json.loads(self["reference"]))
+
+
+_BIPED_COMMAND_SLOTS = tuple(BipedControllerComponent.index[n] for n, *_ in BIPED_COMMANDS)
+_BIPED_COMMAND_FIELDS = attrgetter(*(field for _, field, *_ in BIPED_COMMANDS))
+_BIPED_INTEGER_SLOTS = tuple(BipedControllerComponent.index[n] for n, *_ in BIPED_INTEGERS)
+_BIPED_INTEGER_FIELDS = attrgetter(*(field for _, field, _ in BIPED_INTEGERS))
+_STIFFNESS_REAL_SLOTS = tuple(StiffnessControllerComponent.index[n]
+                              for n, *_ in STIFFNESS_REAL_OUTPUTS)
+_STIFFNESS_INTEGER_SLOTS = tuple(StiffnessControllerComponent.index[n]
+                                 for n, *_ in STIFFNESS_INTEGER_OUTPUTS)

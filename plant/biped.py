@@ -97,6 +97,9 @@ _NAMES = tuple(name for name, _ in OUTPUTS)
 _BOOLEANS = tuple(name for name, kind in OUTPUTS if kind == "boolean")
 _INTEGERS = tuple(name for name, kind in OUTPUTS if kind == "integer")
 
+TWO_PI = 2.0 * math.pi
+_ZETA_L, _BEQ_L, _TAU = H_U + U_ZETA, H_U + U_BEQ, H_U + U_TAU   # input slots of hs
+
 
 @njit(cache=True)
 def fill_outputs(hs, P, out):
@@ -274,6 +277,23 @@ class BipedSimulator:
         self.hs[H_U + U_ZETA:H_U + U_ZETA + 2] = (zeta_left, zeta_right)
         self.hs[H_U + U_BEQ:H_U + U_BEQ + 2] = (beta_eq_left, beta_eq_right)
         self._outputs = None
+
+    def set_inputs(self, zeta_left: float, zeta_right: float, beta_eq_left: float,
+                   beta_eq_right: float, hip_torque_cmd: float):
+        """All inputs at once (a co-simulation step), with the checks of :meth:`set_knee`
+        and :meth:`set_hip_torque` done on floats; unchanged inputs keep the cached
+        outputs."""
+        hi = self.params.zeta0 + U_MAX
+        if (0.0 <= zeta_left <= hi and 0.0 <= zeta_right <= hi and 0.0 < beta_eq_left < TWO_PI
+                and 0.0 < beta_eq_right < TWO_PI and -math.inf < hip_torque_cmd < math.inf):
+            hs = self.hs
+            values = (zeta_left, zeta_right, beta_eq_left, beta_eq_right, hip_torque_cmd)
+            if values != (hs[_ZETA_L], hs[_ZETA_L + 1], hs[_BEQ_L], hs[_BEQ_L + 1], hs[_TAU]):
+                hs[_ZETA_L], hs[_ZETA_L + 1], hs[_BEQ_L], hs[_BEQ_L + 1], hs[_TAU] = values
+                self._outputs = None
+            return
+        self.set_knee(zeta_left, zeta_right, beta_eq_left, beta_eq_right)  # raises, naming it
+        self.set_hip_torque(hip_torque_cmd)
 
     def set_hip_torque(self, cmd: float):
         """Hip torque command (N m at the joint, on θ_r − θ_l); the motor may limit it."""

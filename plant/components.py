@@ -322,12 +322,12 @@ class KneeActuatorComponent(Component):
             self._publish("power", self.actuator.power.tolist())
             self._publish("E_act", self.actuator.energy.tolist())
             return True
-        energies = self.actuator.step_energies
-        spring = energies[:, E_PORT1] + energies[:, E_PORT2]
-        self._publish("E_act", spring.tolist())
-        self._publish("power", (spring / h).tolist())
-        self._publish("power_stiffness", (energies[:, E_EL1] / h).tolist())
-        self._publish("power_equilibrium", (energies[:, E_EL2] / h).tolist())
+        left, right = self.actuator.step_energies.tolist()
+        spring = (left[E_PORT1] + left[E_PORT2], right[E_PORT1] + right[E_PORT2])
+        self._publish("E_act", spring)
+        self._publish("power", (spring[0] / h, spring[1] / h))
+        self._publish("power_stiffness", (left[E_EL1] / h, right[E_EL1] / h))
+        self._publish("power_equilibrium", (left[E_EL2] / h, right[E_EL2] / h))
         return True
 
     def model_state(self):
@@ -530,9 +530,7 @@ class BipedPlantComponent(Component):
         self.sim.restore(state)
 
     def _apply_inputs(self):
-        self.sim.set_knee(self["zeta_left"], self["zeta_right"], self["beta_eq_left"],
-                          self["beta_eq_right"])
-        self.sim.set_hip_torque(self["hip_torque_cmd"])
+        self.sim.set_inputs(*[self.values[i] for i in _BIPED_INPUT_SLOTS])
 
     def _params(self) -> BipedParams:
         return biped_params_from({name: self[name] for name in BIPED_MODEL_PARAMETERS})
@@ -541,3 +539,4 @@ class BipedPlantComponent(Component):
 _BIPED_NAMES = [name for name, _ in BIPED_OUTPUTS]
 _BIPED_PHASE = _BIPED_NAMES.index("phase")
 _BIPED_OUTPUTS = OutputMap(BipedPlantComponent, _BIPED_NAMES)
+_BIPED_INPUT_SLOTS = tuple(BipedPlantComponent.index[name] for name, *_ in BIPED_INPUTS)
