@@ -86,6 +86,7 @@ class UnitReal(Real):
 
 
 _PYTHONFMU_TYPE = {REAL: UnitReal, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
+VENDOR_TOOL, HOLDS_OUTPUTS = "vskwalk", "HoldsOutputs"   # read by orchestration/fmi.py
 # pythonfmu 0.7's export library (PySlaveInstance.cpp, findClass) calls Py_DECREF on the slave
 # script's module dict, a borrowed reference, once per instantiation, after executing the
 # script again: with no reference to spare the dict is freed and the next instance crashes
@@ -236,6 +237,7 @@ class ComponentSlave(Fmi2Slave):
         finally:
             self.component = working
         self._insert_unit_definitions(root)
+        self._insert_vendor_annotations(root)
         self._complete_model_structure(root)
         _make_header_reproducible(root)
         return root
@@ -250,6 +252,17 @@ class ComponentSlave(Fmi2Slave):
                 SubElement(unit_element, "BaseUnit", {k: str(e) for k, e in exponents.items()})
         position = list(root).index(root.find("CoSimulation")) + 1
         root.insert(position, definitions)
+
+    def _insert_vendor_annotations(self, root: Element):
+        """``<Tool name="vskwalk"><HoldsOutputs/></Tool>`` for a sampled-data component: its
+        outputs do not change in doStep (they change when the inputs of the next point are
+        set), so a master may skip reading them right after a step."""
+        if not self.component_class.holds_outputs:
+            return
+        annotations = Element("VendorAnnotations")
+        SubElement(SubElement(annotations, "Tool", name=VENDOR_TOOL), HOLDS_OUTPUTS)
+        position = list(root).index(root.find("ModelVariables"))
+        root.insert(position, annotations)
 
     def _complete_model_structure(self, root: Element):
         variables = self.component_class.variables

@@ -15,6 +15,7 @@ import shutil
 import tempfile
 from ctypes import byref, c_void_p
 from pathlib import Path
+from xml.etree import ElementTree
 
 from fmpy import calloc, extract, free
 from fmpy.fmi1 import FMICallException
@@ -143,6 +144,7 @@ class FmiInstance:
         self._input_groups: list = []
         self._environment = next(_ENVIRONMENT_IDS)
         self._no_set_prior = fmi2False if rollback else fmi2True
+        self.holds_outputs = _holds_outputs(unzip_dir)
         try:
             self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
                                  modelIdentifier=description.coSimulation.modelIdentifier,
@@ -248,15 +250,18 @@ class FmiInstance:
             store(values, slots, buffer[:])
         return values
 
-    def pull_inputs(self, again: bool = True) -> None:
-        """Set every connected input from its source's last read outputs; with
-        ``again=False`` skip the groups whose values were set last time already."""
+    def pull_inputs(self, new_point: bool = True) -> None:
+        """Set the connected inputs whose sources' last read outputs differ from the values
+        set last time; at a ``new_point`` at least one group (a sampled-data FMU samples at
+        each point, whether or not its inputs changed)."""
+        unset = new_point
         for k, (function, name, vrs, count, buffer, sources) in enumerate(self._input_groups):
             values = [source.values[index] for source, index in sources]
-            if again or values != self._pulled[k]:
+            if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
                 buffer[:] = values
                 self._status(name, function(self.handle, vrs, count, buffer))
                 self._pulled[k] = values
+                unset = False
 
     def step(self, time: float, step_size: float) -> None:
         """fmi2DoStep; fmi2Discard with Terminated becomes :class:`Terminated`."""
@@ -316,6 +321,13 @@ class FmiInstance:
             if self.failed_status != fmi2Fatal:
                 _quietly(lambda: self.fmu.fmi2FreeInstance(self.handle))
         _LOG_SINKS.pop(self._environment, None)
+
+
+def _holds_outputs(unzip_dir: str) -> bool:
+    """Whether the FMU declares that doStep leaves its outputs as they were (the vendor
+    annotation ``<Tool name="vskwalk"><HoldsOutputs/></Tool>`` of fmus/base.py)."""
+    root = ElementTree.parse(Path(unzip_dir) / "modelDescription.xml").getroot()
+    return root.find("VendorAnnotations/Tool[@name='vskwalk']/HoldsOutputs") is not None
 
 
 def _quietly(action) -> None:

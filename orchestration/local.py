@@ -60,6 +60,7 @@ class LocalInstance:
         self.failed_status = None
         self.values: list = []
         self.component = self._call("instantiate", component_class)
+        self.holds_outputs = component_class.holds_outputs
         self.component.set_logger(lambda message: self.log.append(f"[OK] log: {message}"))
         self._variables = {v.name: (i, v) for i, v in enumerate(component_class.variables)}
         self._readers: list = []
@@ -133,14 +134,17 @@ class LocalInstance:
             raise self._failure("get", error) from error
         return values
 
-    def pull_inputs(self, again: bool = True) -> None:
+    def pull_inputs(self, new_point: bool = True) -> None:
+        """As FmiInstance.pull_inputs."""
         set_values = self.component.set
+        unset = new_point
         try:
             for k, (indices, fmi_type, sources) in enumerate(self._input_groups):
                 values = [source.values[i] for source, i in sources]
-                if again or values != self._pulled[k]:
+                if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
                     set_values(indices, values, fmi_type)
                     self._pulled[k] = values
+                    unset = False
         except Exception as error:
             raise self._failure("set", error) from error
 

@@ -271,9 +271,10 @@ class _Master:
         self.time = time
         for instance in self.step_order:
             self.active = instance
-            instance.pull_inputs(again=False)   # the exchange at this point set most of them
+            instance.pull_inputs(new_point=False)   # the exchange at this point set them
             instance.step(time, step_size)
-            instance.read_outputs()
+            if not instance.holds_outputs:
+                instance.read_outputs()
         self._exchange()
 
     def _exchange(self) -> None:
@@ -292,13 +293,14 @@ class _Master:
         self.time = time
         for instance in self.step_order:
             self.active = instance
-            instance.pull_inputs(again=False)
+            instance.pull_inputs(new_point=False)
         for instance in self.step_order:
             self.active = instance
             instance.step(time, step_size)
         for instance in self.step_order:
-            self.active = instance
-            instance.read_outputs()
+            if not instance.holds_outputs:
+                self.active = instance
+                instance.read_outputs()
         self._exchange()
 
     def _watched(self) -> list:

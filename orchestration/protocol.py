@@ -11,14 +11,16 @@ or a component object in this process (``orchestration/local.py``)::
     instance.connect_inputs(links)      # (input, source instance, index in source.values)
     instance.setup(start, stop); instance.set_value(name, value)
     instance.enter_initialization(); instance.exit_initialization()
-    instance.pull_inputs(again); instance.step(t, h); instance.read_outputs()
+    instance.pull_inputs(new_point); instance.step(t, h); instance.read_outputs()
     snapshot = instance.get_state(); instance.set_state(snapshot); instance.free_state(snapshot)
     instance.close()
 
 with the attributes ``name``, ``log`` (lines the instance logged), ``values`` (the outputs
-last read), ``has_inputs``, ``initialized`` and ``failed_status`` (None, or the FMI status
-of the call that failed). ``pull_inputs(again=False)`` may skip inputs whose values it set
-last time already (before a step that follows the exchange at its point). A call that fails raises :class:`InstanceError`; a step after
+last read), ``has_inputs``, ``holds_outputs`` (a step leaves the outputs as they were: the
+master does not read them after it), ``initialized`` and ``failed_status`` (None, or the FMI status
+of the call that failed). ``pull_inputs`` sets only the input groups whose values changed
+since it set them, and at a ``new_point`` at least one (a sampled-data component samples at
+every point, inputs changed or not). A call that fails raises :class:`InstanceError`; a step after
 which the instance wants to stop raises :class:`Terminated`.
 """
 from __future__ import annotations

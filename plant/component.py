@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import math
+from operator import itemgetter
 from dataclasses import dataclass
 from typing import Any, Iterable, Optional, Sequence
 
@@ -132,6 +133,10 @@ class Component:
                          for t in TYPES}
         cls._real_input_indices = tuple(i for i, v in enumerate(cls.variables)
                                         if v.causality == INPUT and v.type == REAL)
+        # the Real inputs as a list in one C call (itemgetter of one index gives the value)
+        cls._real_inputs = staticmethod((lambda values: ()) if not cls._real_input_indices else (
+            itemgetter(*cls._real_input_indices) if len(cls._real_input_indices) > 1
+            else (lambda values, i=cls._real_input_indices[0]: (values[i],))))
 
     def __init__(self):
         self.values: list = [_PLACEHOLDER[v.type] if v.start is None else v.start
@@ -275,11 +280,10 @@ class Component:
             self.compute_feedthrough()
 
     def _first_non_finite_input(self) -> Optional[str]:
-        store = self.values
-        for i in self._real_input_indices:
-            if not math.isfinite(store[i]):
-                return self.variables[i].name
-        return None
+        if all(map(math.isfinite, self._real_inputs(self.values))):
+            return None
+        return next(self.variables[i].name for i in self._real_input_indices
+                    if not math.isfinite(self.values[i]))
 
     def _not_settable(self, i: int, fmi_type: str) -> str:
         if not isinstance(i, int) or not 0 <= i < len(self.variables):

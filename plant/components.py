@@ -141,7 +141,7 @@ class SslipPlantComponent(Component):
         zeta = (self["zeta_left"], self["zeta_right"])
         if zeta != self.sim.knee_stiffness() and all(math.isfinite(z) and z > 0 for z in zeta):
             self.sim.set_knee_stiffness(*zeta)
-            self.compute_outputs()
+            _SSLIP_FEEDTHROUGH.publish(self.values, self.sim.output_array())
 
     def advance(self, t, h):
         sim = self.sim
@@ -172,12 +172,14 @@ class OutputMap:
     """Where a model's output array (one float per output, in the order ``table``) goes in a
     component's values, converted to each output's declared type."""
 
-    def __init__(self, component: type[Component], table):
+    def __init__(self, component: type[Component], table, feedthrough_only: bool = False):
         table = list(table)
         self.slots = {fmi_type: tuple((i, table.index(v.name))
                                       for i, v in enumerate(component.variables)
                                       if v.causality == OUTPUT and v.type == fmi_type
-                                      and v.name in table)
+                                      and v.name in table
+                                      and (v.depends_on is None or v.depends_on
+                                           or not feedthrough_only))
                       for fmi_type in (REAL, INTEGER, BOOLEAN)}
 
     def publish(self, store: list, array) -> None:
@@ -191,6 +193,7 @@ class OutputMap:
 
 
 _SSLIP_OUTPUTS = OutputMap(SslipPlantComponent, OUTPUT_NAMES)
+_SSLIP_FEEDTHROUGH = OutputMap(SslipPlantComponent, OUTPUT_NAMES, feedthrough_only=True)
 
 
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------
@@ -513,7 +516,7 @@ class BipedPlantComponent(Component):
 
     def compute_feedthrough(self):
         self._apply_inputs()
-        self.compute_outputs()
+        _BIPED_FEEDTHROUGH.publish(self.values, self.sim.output_array())
 
     def advance(self, t, h):
         self._apply_inputs()
@@ -539,4 +542,5 @@ class BipedPlantComponent(Component):
 _BIPED_NAMES = [name for name, _ in BIPED_OUTPUTS]
 _BIPED_PHASE = _BIPED_NAMES.index("phase")
 _BIPED_OUTPUTS = OutputMap(BipedPlantComponent, _BIPED_NAMES)
+_BIPED_FEEDTHROUGH = OutputMap(BipedPlantComponent, _BIPED_NAMES, feedthrough_only=True)
 _BIPED_INPUT_SLOTS = tuple(BipedPlantComponent.index[name] for name, *_ in BIPED_INPUTS)
