@@ -48,10 +48,18 @@ from controller.gait_controller import StiffnessController, eps_indicator
 from controller.stiffness_law import REGIME_OFF, LawOutput, stiffness_control
 from plant import sslip_kernel as k
 from plant.codes import LEFT, PHASE_DS, PHASE_SS
+from controller.components import StiffnessControllerComponent
 from plant.params import SslipParams, check_positive
+from plant.components import SslipPlantComponent
 from plant.sslip import SslipSimulator
 
-from .results import CosimResult, EventRecord, build_data, fmi_type_of
+from .results import CosimResult, EventRecord, build_data
+
+# the FMI type of every column, as the components declare it (plant.*, controller.*)
+_DECLARED_TYPES = {f"{prefix}.{v.name}": v.type
+                   for prefix, component in (("plant", SslipPlantComponent),
+                                             ("controller", StiffnessControllerComponent))
+                   for v in component.variables}
 
 # single-support sub-modes of the controlled loop, by position relative to the ε band
 BEFORE, HEIGHT, AFTER = "before", "height", "after"
@@ -330,7 +338,7 @@ def run_continuous(params: SslipParams, y0: float, vx0: float, vy0: float, alpha
         record(t, s)
         if not sim.running:
             stop_reason = "terminated"
-    types = [fmi_type_of(v) for v in rows[0][1:]]
+    types = [_DECLARED_TYPES[c] for c in columns]
     failed = stop_reason != "stop_time"
     info = [f"pieces={pieces}", f"nfev={nfev}", f"rhs_control_evals={loop.n_rhs}",
             f"rhs_clipped={loop.n_clip}", f"outcome={sim.outcome}"]

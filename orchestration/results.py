@@ -72,13 +72,6 @@ def build_data(names: list[str], types: list[str], rows: list[tuple]) -> np.ndar
     return np.array(rows, dtype=dtype)
 
 
-def fmi_type_of(value) -> str:
-    """The FMI type name of a recorded Python/numpy value."""
-    if isinstance(value, (bool, np.bool_)):
-        return "Boolean"
-    return "Integer" if isinstance(value, (int, np.integer)) else "Real"
-
-
 def _numpy_type(fmi_type: str):
     return {"Real": np.float64, "Integer": np.int32, "Enumeration": np.int32,
             "Boolean": np.bool_}[fmi_type]

@@ -14,7 +14,7 @@ so states are the normalised ones of eqs. (8)–(10) and a velocity is a Froude 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -339,7 +339,3 @@ def check_y0_guess(y0_guess: float | None):
         raise ParameterError(f"y0_guess (normalised VLO height) must lie in (0, 1], got {y0_guess!r}")
     return y0_guess
 
-
-def gait_with_floquet(g: NaturalGait) -> NaturalGait:
-    system = GaitSystem(g.alpha0, g.zeta_n, g.beta0, g.lam_ratio)
-    return replace(g, floquet=floquet_multipliers(system, np.array([g.y0_n, g.px0_n, g.py0_n])))
