@@ -12,7 +12,8 @@ knees from a passive reference), all on the 1 ms grid with events located:
   master above it (co-simulation wall time minus the bare loop's, per FMU and step);
 * event-location iterations per event (median, max) from the event log.
 
-Warm caches: FMUs built (fmus.build.cached_fmus), kernels compiled, before any timing.
+Warm caches: FMUs built (fmus.build.cached_fmus), kernels compiled, before any timing; each
+wall time is the best of two runs (the machine is shared).
 Run: python benchmarks/bench_master.py [--quick]   (--quick: a tenth of each run)
 """
 import ctypes
@@ -112,6 +113,12 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
     return elapsed
 
 
+def best(fn):
+    """(best wall seconds of two runs, the result of the last)."""
+    (t1, _), (t2, out) = timed(fn), timed(fn)
+    return min(t1, t2), out
+
+
 def iterations(result) -> str:
     counts = [e.iterations for e in result.events]
     if not counts:
@@ -122,7 +129,7 @@ def iterations(result) -> str:
 def report(name, stop_time, system, fmu_dir, t_local, local, t_cosim, cosim, t_floor=None):
     n_fmus = len(system.components)
     steps = round(stop_time / system.step)
-    t_bare = bare_fmpy_loop(system, fmu_dir, stop_time)
+    t_bare = min(bare_fmpy_loop(system, fmu_dir, stop_time) for _ in range(2))
     print(f"\n{name} ({stop_time:g} s simulated, {n_fmus} FMUs, h = {system.step * 1e3:g} ms)")
     if t_floor is not None:
         print(f"  compiled floor      {t_floor:8.3f} s   {stop_time / t_floor:8.1f}x real time")
@@ -147,9 +154,9 @@ def sslip_scenarios(fmu_dir):
     compiled.run_compiled(**{**arguments, "stop_time": 0.05})
     run(passive, fmu_dir, stop_time=0.05)
     run(passive, stop_time=0.05, backend="local")
-    t_floor, _ = timed(lambda: compiled.run_compiled(**{**arguments, "stop_time": stop}))
-    t_local, local = timed(lambda: run(passive, stop_time=stop, backend="local"))
-    t_cosim, cosim = timed(lambda: run(passive, fmu_dir, stop_time=stop))
+    t_floor, _ = best(lambda: compiled.run_compiled(**{**arguments, "stop_time": stop}))
+    t_local, local = best(lambda: run(passive, stop_time=stop, backend="local"))
+    t_cosim, cosim = best(lambda: run(passive, fmu_dir, stop_time=stop))
     report("passive S-SLIP (sslip_passive)", stop, passive, fmu_dir, t_local, local, t_cosim,
            cosim, t_floor)
 
@@ -158,9 +165,9 @@ def sslip_scenarios(fmu_dir):
     compiled.run_compiled(**{**arguments, "stop_time": 0.05})
     gs.run_cosim(gs.Scenario(stop_time=0.05), fmu_dir)
     gs.run_monolithic(gs.Scenario(stop_time=0.05))
-    t_floor, _ = timed(lambda: compiled.run_compiled(**arguments))
-    t_local, local = timed(lambda: gs.run_monolithic(scenario))
-    t_cosim, cosim = timed(lambda: gs.run_cosim(scenario, fmu_dir))
+    t_floor, _ = best(lambda: compiled.run_compiled(**arguments))
+    t_local, local = best(lambda: gs.run_monolithic(scenario))
+    t_cosim, cosim = best(lambda: gs.run_cosim(scenario, fmu_dir))
     report("gait switch (sslip_gait_switch)", scenario.stop_time, gs.scenario_system(scenario),
            fmu_dir, t_local, local, t_cosim, cosim, t_floor)
 
@@ -171,8 +178,8 @@ def biped_walk(fmu_dir):
     vsa = bw.KNEE_ACTUATORS["vsa"]
     bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference, stop_time=0.05, vsa=vsa)
     bw.run_walk(reference, 0.05, vsa=vsa)
-    t_local, local = timed(lambda: bw.run_walk(reference, stop, vsa=vsa))
-    t_cosim, cosim = timed(lambda: bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference, stop,
+    t_local, local = best(lambda: bw.run_walk(reference, stop, vsa=vsa))
+    t_cosim, cosim = best(lambda: bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference, stop,
                                                 vsa=vsa))
     system = bw.biped_system(bw.WALK_CONTROL, reference, stop, vsa=vsa)
     report("biped walk (vsaUT-II knees, --reference)", stop, system, fmu_dir, t_local, local,

@@ -1,6 +1,8 @@
 """Controller of the four-link biped (paper Sec. VI, Fig. 9): phase logic, step
 parametrisation ρ (21), minimum-jerk hip swing (22), swing-leg retraction (23) and the
-S-SLIP knee-stiffness law (Sec. III) on the stance knee(s).
+S-SLIP knee-stiffness law (Sec. III, eqs. 16–20) on the stance knee(s): the S-SLIP
+controller's kernel (``controller.stiffness_law.law_inputs_on_reference``), one call per
+sample; the phase logic and the hip stay Python.
 
 Sampled data: :meth:`BipedController.update` is called once per communication point with
 the plant's outputs (names as in docs/biped.md, see ``INPUT_NAMES``) and returns the knee
@@ -37,7 +39,7 @@ from plant.ideal_actuator import U_MAX
 from .plain_state import PlainState
 from .min_jerk import min_jerk, min_jerk_piece
 from .references import FourierReference
-from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
+from .stiffness_law import REGIME_OFF, LawParams, law_inputs_on_reference
 
 HIP_DS_MODES = ("free", "hold")
 
@@ -267,10 +269,6 @@ class BipedController(PlainState):
         u = [0.0, 0.0]
         regime, h1, h2 = REGIME_OFF, math.nan, math.nan
         s = x - self.c_last
-        ref_values = (self.reference.evaluate(s, self.s_footfall)
-                      if self.reference is not None else None)
-        if ref_values is not None:
-            h1, h2 = y - ref_values[0], vx - ref_values[3]
         if self.phase == PHASE_DS:
             rho, theta_ref, dtheta_ref, beta_ref = 1.0, math.nan, 0.0, p.beta0
             if p.hip_in_ds == "hold":
@@ -278,11 +276,6 @@ class BipedController(PlainState):
                 tau = p.kp_hip * (theta_ref - v["hip_angle"]) - p.kd_hip * v["dhip_angle"]
             else:
                 tau = 0.0
-            if p.stiffness_control:
-                out = stiffness_control((x, y, vx, vy), [feet_x[self.stance], feet_x[self.leading]],
-                                        ref_values, self._law)
-                u[self.stance], u[self.leading] = out.u1, out.u2
-                regime, h1, h2 = out.regime, out.h1, out.h2
         else:
             st, sw = self.stance, 1 - self.stance
             rho = self.rho(v)
@@ -297,10 +290,18 @@ class BipedController(PlainState):
                    + p.ff_inertia * sig * ddth * drho * drho)
             beta_ref, _ = retraction(rho, p.beta0, p.beta_ret, p.splits)
             beta_eq[sw] = beta_ref
-            if p.stiffness_control and self.phase == PHASE_SS:
-                out = stiffness_control((x, y, vx, vy), [feet_x[st]], ref_values, self._law)
-                u[st] = out.u1
-                regime, h1, h2 = out.regime, out.h1, out.h2
+        if p.stiffness_control and self.phase in (PHASE_SS, PHASE_DS):
+            double_support = self.phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
+            c2 = feet_x[self.leading] if double_support else math.nan
+            u1, u2, regime, h1, h2 = law_inputs_on_reference(
+                x, y, vx, vy, feet_x[self.stance], c2, double_support, s, self.s_footfall,
+                self.reference.kernel_data, self._law.kernel_data)
+            u[self.stance] = u1
+            if double_support:
+                u[self.leading] = u2
+        elif self.reference is not None:
+            y_ref, _, _, v_ref, _ = self.reference.evaluate(s, self.s_footfall)
+            h1, h2 = y - y_ref, vx - v_ref
         tau = min(p.tau_max, max(-p.tau_max, tau))
         zmax = p.zeta0 + p.u_max
         for i in (LEFT, RIGHT):

@@ -24,7 +24,7 @@ from plant.codes import LEFT, PHASE_DS, PHASE_SS
 
 from .plain_state import PlainState
 from .references import FourierReference, blend
-from .stiffness_law import REGIME_OFF, LawParams, stiffness_control
+from .stiffness_law import REGIME_OFF, LawParams, law_inputs_on_reference
 
 SWITCH_METHODS = ("blend", "abrupt")
 BLEND_CURVES = ("linear", "smoothstep")
@@ -141,19 +141,24 @@ class StiffnessController(PlainState):
     def update(self, x, y, vx, vy, phase, stance_leg, feet) -> ControlOutput:
         """u at this communication point (eqs. 17–19 on the reference of eq. 11). ``feet`` =
         [c1] (SS) or [c1, c2] (DS), roles of eqs. (17)–(19); ``stance_leg`` is the physical
-        index of leg 1."""
-        if phase not in (PHASE_SS, PHASE_DS):
+        index of leg 1. The numerics are one kernel call
+        (:func:`controller.stiffness_law.law_inputs_on_reference`); the footfall count and
+        the schedule stay Python."""
+        if phase != PHASE_SS and phase != PHASE_DS:
             return self._output(0.0, 0.0, stance_leg, REGIME_OFF, 0.0, 0.0, 1.0)
         c_last = feet[-1]
         if c_last != self.last_footfall:
             self.on_footfall(c_last)
-        ref_values = self.reference().evaluate(x - c_last)
         ev_eps = eps_indicator(phase, x, feet[0], self.law.eps)
+        ref = self.reference()
         if not self.enabled:
-            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - ref_values[0],
-                                vx - ref_values[3], ev_eps)
-        out = stiffness_control((x, y, vx, vy), feet, ref_values, self.law)
-        return self._output(out.u1, out.u2, stance_leg, out.regime, out.h1, out.h2, ev_eps)
+            y_ref, _, _, v_ref, _ = ref.evaluate(x - c_last)
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - y_ref, vx - v_ref, ev_eps)
+        double_support = len(feet) == 2
+        u1, u2, regime, h1, h2 = law_inputs_on_reference(
+            x, y, vx, vy, feet[0], c_last if double_support else math.nan, double_support,
+            x - c_last, math.nan, ref.kernel_data, self.law.kernel_data)
+        return self._output(u1, u2, stance_leg, regime, h1, h2, ev_eps)
 
     def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps) -> ControlOutput:
         """Leg roles (1: stance/trailing, 2: leading) to physical knees."""

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from scipy.linalg import solve_triangular
 
+from plant._jit import COMPILED, njit
 from plant.gaits import GaitSystem, find_gaits
 from plant.normalise import NaturalGait
 from plant.params import SslipParams, check_positive
@@ -51,6 +52,15 @@ SLOW_GAIT = GaitSpec(math.radians(70), 0.224, math.radians(170), 0.259, 0.9654, 
 FAST_GAIT = GaitSpec(math.radians(65), 0.224, math.radians(170), 0.457, 0.9178, "fast")
 
 
+# Layout of FourierReference.kernel_data, the reference as one flat float vector for the
+# per-sample kernel :func:`fourier_values`: a header, (a0 of y*, a0 of ẋ*), then per
+# harmonic k = 1..K the four coefficients (a_k, b_k of y*, a_k, b_k of ẋ*).
+REF_STEP_LENGTH, REF_PHASE_ORIGIN, REF_OMEGA, REF_CLAMP_PHASE = 0, 1, 2, 3
+REF_V_JUMP, REF_V_JUMP_PHASE, REF_V_JUMP_WIDTH = 4, 5, 6
+REF_MEANS = 7                      # a0 of y*, a0 of ẋ*
+REF_HARMONICS = REF_MEANS + 2      # first of the 4 K harmonic coefficients
+
+
 @dataclass(frozen=True)
 class FourierReference:
     """y*(s) and ẋ*(s) as Fourier series in θ = (s − s_td)/L_g (SI units), eq. (11).
@@ -67,10 +77,10 @@ class FourierReference:
     slopes) so that a step longer or shorter than the reference's does not wrap the series
     across the impact before the footfall does.
 
-    Evaluation, once per sample: with ω = 2π/L_g and the angle 2πθ = ω (s − s_td),
-    y* = Re Σ_k c_k e^{ik·2πθ} with c_0 = a0, c_k = a_k − i b_k, and each x-derivative
-    multiplies c_k by ikω. The five values of :meth:`evaluate` are therefore the real part
-    of one product of a 5 × (K + 1) matrix, built once here, with the vector e^{ik·2πθ}.
+    ``kernel_data`` is everything :func:`fourier_values` needs, flat (layout: the ``REF_*``
+    indices), built once here: a read-only float64 array where the kernels are compiled, a
+    tuple of floats where they run as plain Python (an FMU's default), whose indexing and
+    arithmetic are several times faster there than numpy scalars' and give the same bits.
     A reference is immutable (its coefficient arrays are read-only copies), so controller
     copies share it.
     """
@@ -87,30 +97,25 @@ class FourierReference:
     v_jump_phase: float = 0.0
     v_jump_width: float = 0.0
     clamp_phase: bool = False
-    _omega: float = field(init=False, repr=False, compare=False)
-    _phase_origin: float = field(init=False, repr=False, compare=False)
-    _i_times_k: np.ndarray = field(init=False, repr=False, compare=False)
-    _series: np.ndarray = field(init=False, repr=False, compare=False)
+    kernel_data: np.ndarray | tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        y_coef, v_coef = _read_only(self.y_coef, float), _read_only(self.v_coef, float)
+        y_coef, v_coef = _read_only(self.y_coef), _read_only(self.v_coef)
         if len(y_coef) != len(v_coef) or len(y_coef) % 2 != 1:
             raise ValueError(f"reference {self.name!r}: y_coef and v_coef must both hold "
                              f"[a0, a1, b1, ...] (odd, equal lengths), got {len(y_coef)} "
                              f"and {len(v_coef)}")
-        omega = 2.0 * math.pi / self.step_length
-        k = np.arange(len(y_coef) // 2 + 1, dtype=float)
-        i_k_omega = 1j * (k * omega)
-        cy, cv = _complex_coefficients(y_coef), _complex_coefficients(v_coef)
-        series = np.array([cy, i_k_omega * cy, -(k * omega) ** 2 * cy, cv, i_k_omega * cv])
-        for name, value in (("y_coef", y_coef), ("v_coef", v_coef), ("_omega", omega),
-                            ("_phase_origin", -self.L0 * math.cos(self.alpha0)),
-                            ("_i_times_k", _read_only(1j * k, complex)),
-                            ("_series", _read_only(series, complex))):
+        header = [self.step_length, -self.L0 * math.cos(self.alpha0),
+                  2.0 * math.pi / self.step_length, float(self.clamp_phase), self.v_jump,
+                  self.v_jump_phase, self.v_jump_width, y_coef[0], v_coef[0]]
+        harmonics = np.column_stack([y_coef[1::2], y_coef[2::2], v_coef[1::2], v_coef[2::2]])
+        data = kernel_vector(np.concatenate([header, harmonics.ravel()]))
+        for name, value in (("y_coef", y_coef), ("v_coef", v_coef), ("kernel_data", data)):
             object.__setattr__(self, name, value)
 
     def __reduce__(self):
-        """Pickled and deep-copied through the constructor: the copy is read-only too."""
+        """Pickled and deep-copied through the constructor: the copy is read-only too, and
+        ``kernel_data`` suits the unpickling process."""
         return type(self), tuple(getattr(self, f.name) for f in fields(self) if f.init)
 
     @property
@@ -119,50 +124,80 @@ class FourierReference:
 
     @property
     def s_td(self) -> float:
-        return self._phase_origin
+        return float(self.kernel_data[REF_PHASE_ORIGIN])
 
     def evaluate(self, s: float, s_footfall: float = math.nan):
         """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) at phase s (ds/dx = 1), the last footfall at
-        phase ``s_footfall``; plain floats."""
-        distance = s - self._phase_origin        # from the touch-down phase: θ L_g
-        held = self.clamp_phase and not 0.0 <= distance <= self.step_length
-        if held:
-            distance = min(max(distance, 0.0), self.step_length)
-        phasors = np.exp(self._i_times_k * (self._omega * distance))   # e^{ik·2πθ}
-        y, dy, ddy, v, dv = (self._series @ phasors).real.tolist()
-        if held:
-            dy = ddy = dv = 0.0
-        if self.v_jump:
-            vj, dvj = self._jump(s, s_footfall)
-            v, dv = v + vj, dv + dvj
-        return y, dy, ddy, v, dv
-
-    def _jump(self, s: float, s_footfall: float) -> tuple[float, float]:
-        """The impact term J·impact_saw(φ) and its slope d/dx."""
-        s_ff = s_footfall if math.isfinite(s_footfall) else self._phase_origin
-        phi = (s - s_ff) / self.step_length
-        value, slope = impact_saw(phi, self.v_jump_phase, self.v_jump_width)
-        return self.v_jump * value, self.v_jump * slope / self.step_length
+        phase ``s_footfall``; plain floats (:func:`fourier_values`)."""
+        return fourier_values(s, s_footfall, self.kernel_data)
 
 
-def _read_only(values, dtype) -> np.ndarray:
-    array = np.array(values, dtype)
+def kernel_vector(values) -> np.ndarray | tuple:
+    """Floats handed to the per-sample kernels as one vector: a read-only float64 array when
+    they are compiled, else a tuple of Python floats (the same values)."""
+    if COMPILED:
+        return _read_only(values)
+    return tuple(float(v) for v in values)
+
+
+def _read_only(values) -> np.ndarray:
+    array = np.array(values, float)
     array.setflags(write=False)
     return array
 
 
-def _complex_coefficients(coef: np.ndarray) -> np.ndarray:
-    """[a0, a1, b1, ...] → [a0, a1 − i b1, a2 − i b2, ...]: Re Σ c_k e^{ikθ} = the series."""
-    out = np.empty(len(coef) // 2 + 1, complex)
-    out[0] = coef[0]
-    out[1:] = coef[1::2] - 1j * coef[2::2]
-    return out
+@njit(cache=True)
+def fourier_values(s, s_footfall, ref):
+    """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) of the reference ``ref`` (its ``kernel_data``) at
+    phase s, the last footfall at phase ``s_footfall`` (NaN: none known), eq. (11).
+
+    With the angle 2πθ = ω (s − s_td), ω = 2π/L_g: y* = a0 + Σ_k a_k cos 2πkθ + b_k sin 2πkθ,
+    dy*/dx = Σ kω (b_k cos − a_k sin), d²y*/dx² = −Σ (kω)² (a_k cos + b_k sin), ẋ* alike.
+    cos 2πkθ and sin 2πkθ come from one math.cos and one math.sin by the rotation
+    e^{i(k+1)·2πθ} = e^{ik·2πθ} e^{i·2πθ} (as accurate here as a cos and a sin per harmonic:
+    against extended precision, ≤ 7e-16 relative on y*, y*', ẋ*, 3e-15 on ẋ*' and 2e-14 on
+    y*'', errors set by the sums), and the terms are summed in order of k, so that the
+    compiled and the plain Python kernel give the same bits. Then the phase holding and the
+    impact term (:class:`FourierReference`)."""
+    step_length, omega = ref[REF_STEP_LENGTH], ref[REF_OMEGA]
+    distance = s - ref[REF_PHASE_ORIGIN]           # from the touch-down phase: θ L_g
+    held = ref[REF_CLAMP_PHASE] != 0.0 and not 0.0 <= distance <= step_length
+    if held:
+        distance = min(max(distance, 0.0), step_length)
+    angle = omega * distance
+    cos_1, sin_1 = math.cos(angle), math.sin(angle)
+    cos_k, sin_k = 1.0, 0.0
+    y, v = ref[REF_MEANS], ref[REF_MEANS + 1]
+    dy = ddy = dv = 0.0
+    j = REF_HARMONICS
+    for k in range(1, (len(ref) - REF_HARMONICS) // 4 + 1):
+        cos_k, sin_k = cos_k * cos_1 - sin_k * sin_1, sin_k * cos_1 + cos_k * sin_1
+        ay, by, av, bv = ref[j], ref[j + 1], ref[j + 2], ref[j + 3]
+        k_omega = k * omega
+        y_k = ay * cos_k + by * sin_k
+        y += y_k
+        dy += k_omega * (by * cos_k - ay * sin_k)
+        ddy -= k_omega * k_omega * y_k
+        v += av * cos_k + bv * sin_k
+        dv += k_omega * (bv * cos_k - av * sin_k)
+        j += 4
+    if held:
+        dy = ddy = dv = 0.0
+    v_jump = ref[REF_V_JUMP]
+    if v_jump != 0.0:
+        s_ff = s_footfall if math.isfinite(s_footfall) else ref[REF_PHASE_ORIGIN]
+        value, slope = impact_saw((s - s_ff) / step_length, ref[REF_V_JUMP_PHASE],
+                                  ref[REF_V_JUMP_WIDTH])
+        v += v_jump * value
+        dv += v_jump * slope / step_length
+    return y, dy, ddy, v, dv
 
 
-def impact_saw(phi: float, phi_j: float, width: float) -> tuple[float, float]:
+@njit(cache=True)
+def impact_saw(phi, phi_j, width):
     """(g, dg/dφ) of g(φ) = φ − ½ − ramp((φ − φ_j)/width + ½), ramp clipped to [0, 1], φ held
     in [0, 1]: slope 1 except a drop by 1 over [φ_j − width/2, φ_j + width/2] (a jump at φ_j
-    for width 0); g(0) = g(1) when the drop lies inside the step. Plain floats (per sample);
+    for width 0); g(0) = g(1) when the drop lies inside the step. Floats (per sample);
     :func:`impact_shape` is the same g on arrays."""
     held = min(max(phi, 0.0), 1.0)
     if width > 0.0:

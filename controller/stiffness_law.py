@@ -21,24 +21,35 @@ L_g terms vanish and the exact inverse asks for unbounded u. The inverse is ther
 paper's law; as L → 0 it tends to 0 instead of dividing by zero. Then u is clipped to the
 stiffness bounds [ζ_min − ζ0, ζ_max − ζ0].
 
-Cost: the law runs at every sample, on plain floats (the 2 × 2 inverse in closed form).
+Cost: the law runs at every sample, as numba kernels on floats (``plant._jit``; plain Python
+inside an FMU unless the host compiles it), the 2 × 2 inverse in closed form. They use only
+scalar arithmetic in a fixed order and libm's acos/sqrt, so the compiled and the plain
+kernel give the same bits (tests/test_controller.py compares them).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, fields
 
+from plant._jit import njit
 from plant.ideal_actuator import U_MAX, ZETA_MIN_FRACTION
 from plant.params import check_finite, check_positive
 
+from .references import fourier_values, kernel_vector
+
 REGIME_OFF, REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE = 0, 1, 2, 3
+
+# Layout of LawParams.kernel_data, the law's constants as one float vector for the kernels.
+(LAW_M, LAW_G, LAW_LAM_SQUARES, LAW_TWO_LAM_PRODUCT, LAW_LAM_PRODUCT, LAW_BETA0, LAW_ZETA0,
+ LAW_EPS, LAW_KP, LAW_KD, LAW_KV, LAW_MU, LAW_U_MIN, LAW_U_MAX) = range(14)
 
 
 @dataclass(frozen=True)
 class LawParams:
     """Gains {ε, κp, κd, κv} (Sec. IV: {0.1 m, 50 s⁻², 25 s⁻¹, 50 s⁻¹}), system constants and
     stiffness bounds (default: the S-SLIP actuator's [1 % ζ0, ζ0 + 1000 N m/rad],
-    ``plant.ideal_actuator``)."""
+    ``plant.ideal_actuator``). ``kernel_data``: the constants the kernels use (layout: the
+    ``LAW_*`` indices; ``controller.references.kernel_vector``), built once."""
 
     m: float
     g: float
@@ -53,6 +64,7 @@ class LawParams:
     zeta_min: float | None = None
     zeta_max: float | None = None
     mu: float = 1e-3      # Tikhonov damping of the inverse, in the units of L_g (m/s² per N m/rad)
+    kernel_data: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name in ("m", "g", "lam1", "lam2", "zeta0"):
@@ -63,6 +75,14 @@ class LawParams:
         if not self.u_min < 0 < self.u_max:
             raise ValueError(f"stiffness bounds must satisfy zeta_min < zeta0 < zeta_max, got "
                              f"[{self.lower}, {self.upper}] with zeta0 = {self.zeta0}")
+        lam1, lam2 = self.lam1, self.lam2
+        object.__setattr__(self, "kernel_data", kernel_vector([
+            self.m, self.g, lam1 ** 2 + lam2 ** 2, 2 * lam1 * lam2, lam1 * lam2, self.beta0,
+            self.zeta0, self.eps, self.kp, self.kd, self.kv, self.mu, self.u_min, self.u_max]))
+
+    def __reduce__(self):
+        """Pickled through the constructor, so ``kernel_data`` suits the unpickling process."""
+        return type(self), tuple(getattr(self, f.name) for f in fields(self) if f.init)
 
     @property
     def lower(self) -> float:
@@ -81,15 +101,17 @@ class LawParams:
         return self.upper - self.zeta0
 
 
-def unit_force(x, y, c, p: LawParams):
-    """w = −∂φ/∂q of one leg (eqs. 3, 4, 14): hip force per unit knee stiffness."""
+@njit(cache=True)
+def unit_force(x, y, c, law):
+    """w = −∂φ/∂q of the leg whose foot is at c (eqs. 3, 4, 14): hip force per unit knee
+    stiffness; ``law`` a LawParams' ``kernel_data``."""
     dx = x - c
     L2 = dx * dx + y * y
-    cb = (p.lam1 ** 2 + p.lam2 ** 2 - L2) / (2 * p.lam1 * p.lam2)
+    cb = (law[LAW_LAM_SQUARES] - L2) / law[LAW_TWO_LAM_PRODUCT]
     cb = min(1.0, max(-1.0, cb))
     beta = math.acos(cb)
     sb = max(math.sqrt(1 - cb * cb), 1e-12)
-    k = -(beta - p.beta0) / (p.lam1 * p.lam2 * sb)
+    k = -(beta - law[LAW_BETA0]) / (law[LAW_LAM_PRODUCT] * sb)
     return k * dx, k * y
 
 
@@ -102,28 +124,27 @@ class LawOutput:
     h2: float
 
 
-def lie_terms(state, feet, ref_values, p: LawParams):
-    """(h1, L_f h1, L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2]) for the loaded legs
-    (eqs. 16, 20; module doc)."""
-    x, y, vx, vy = state
-    ys, dys, ddys, vs, dvs = ref_values
-    forces = [unit_force(x, y, c, p) for c in feet]
-    wx = [f[0] for f in forces]
-    wy = [f[1] for f in forces]
-    a0x = p.zeta0 * sum(wx) / p.m
-    a0y = p.zeta0 * sum(wy) / p.m - p.g
+@njit(cache=True)
+def lie_terms(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law):
+    """(h1, L_f h1, L_f² h1, L_g1 L_f h1, L_g2 L_f h1, h2, L_f h2, L_g1 h2, L_g2 h2), eqs. (16),
+    (20), module doc: leg 1 at c1; leg 2 at c2 loaded in double support only (its terms 0
+    otherwise); reference values (y*, y*', y*'', ẋ*, ẋ*') at the phase."""
+    m = law[LAW_M]
+    w1x, w1y = unit_force(x, y, c1, law)
+    w2x, w2y = unit_force(x, y, c2, law) if double_support else (0.0, 0.0)
+    a0x = law[LAW_ZETA0] * (w1x + w2x) / m
+    a0y = law[LAW_ZETA0] * (w1y + w2y) / m - law[LAW_G]
     h1 = y - ys
     lf_h1 = vy - dys * vx
     lf2_h1 = a0y - ddys * vx * vx - dys * a0x
-    lg_lf_h1 = [(wyi - dys * wxi) / p.m for wxi, wyi in zip(wx, wy)]
     h2 = vx - vs
     lf_h2 = a0x - dvs * vx
-    lg_h2 = [wxi / p.m for wxi in wx]
-    return h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2
+    return (h1, lf_h1, lf2_h1, (w1y - dys * w1x) / m, (w2y - dys * w2x) / m,
+            h2, lf_h2, w1x / m, w2x / m)
 
 
-def damped_solve_2x2(a11: float, a12: float, a21: float, a22: float, r1: float, r2: float,
-                     mu: float) -> tuple[float, float]:
+@njit(cache=True)
+def damped_solve_2x2(a11, a12, a21, a22, r1, r2, mu):
     """u = Aᵀ(AAᵀ + μ²I)⁻¹ r for A = [[a11, a12], [a21, a22]] (the DS law (19)–(20), damped):
     the exact inverse where A is well conditioned, → 0 where not. Closed form, with
     det(AAᵀ + μ²I) = det(A)² + μ²(‖A‖²_F + μ²) (Lagrange's identity: no cancellation when A
@@ -138,19 +159,42 @@ def damped_solve_2x2(a11: float, a12: float, a21: float, a22: float, r1: float, 
     return a11 * z1 + a21 * z2, a12 * z1 + a22 * z2
 
 
-def stiffness_control(state, feet, ref_values, p: LawParams) -> LawOutput:
-    """u for the loaded legs, eqs. (17)–(19); ``feet`` = [c1] in SS, [c1, c2] in DS."""
-    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = lie_terms(state, feet, ref_values, p)
-    r1 = -lf2_h1 - p.kd * lf_h1 - p.kp * h1
-    r2 = -lf_h2 - p.kv * h2
-    if len(feet) == 2:
-        u1, u2 = damped_solve_2x2(lg_lf_h1[0], lg_lf_h1[1], lg_h2[0], lg_h2[1], r1, r2, p.mu)
+@njit(cache=True)
+def law_inputs(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law):
+    """(u1, u2, regime, h1, h2): u per leg role, eqs. (17)–(19), on reference values at the
+    phase: SS (leg 1 at c1) within ε of c1 the height law (17), outside it the velocity law
+    (18); DS (leg 2 at c2 too) both, (19)–(20); damped inverses, then u clipped to
+    [ζ_min − ζ0, ζ_max − ζ0]."""
+    h1, lf_h1, lf2_h1, lg1_lf_h1, lg2_lf_h1, h2, lf_h2, lg1_h2, lg2_h2 = lie_terms(
+        x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law)
+    r1 = -lf2_h1 - law[LAW_KD] * lf_h1 - law[LAW_KP] * h1
+    r2 = -lf_h2 - law[LAW_KV] * h2
+    mu = law[LAW_MU]
+    if double_support:
+        u1, u2 = damped_solve_2x2(lg1_lf_h1, lg2_lf_h1, lg1_h2, lg2_h2, r1, r2, mu)
         regime = REGIME_DOUBLE
     else:
-        if abs(state[0] - feet[0]) <= p.eps:
-            L, r, regime = lg_lf_h1[0], r1, REGIME_HEIGHT
+        if abs(x - c1) <= law[LAW_EPS]:
+            gain, r, regime = lg1_lf_h1, r1, REGIME_HEIGHT
         else:
-            L, r, regime = lg_h2[0], r2, REGIME_VELOCITY
-        u1, u2 = L * r / (L * L + p.mu * p.mu), 0.0
-    lo, hi = p.u_min, p.u_max
-    return LawOutput(min(hi, max(lo, u1)), min(hi, max(lo, u2)), regime, h1, h2)
+            gain, r, regime = lg1_h2, r2, REGIME_VELOCITY
+        u1, u2 = gain * r / (gain * gain + mu * mu), 0.0
+    lo, hi = law[LAW_U_MIN], law[LAW_U_MAX]
+    return min(hi, max(lo, u1)), min(hi, max(lo, u2)), regime, h1, h2
+
+
+@njit(cache=True)
+def law_inputs_on_reference(x, y, vx, vy, c1, c2, double_support, s, s_footfall, ref, law):
+    """:func:`law_inputs` on the reference ``ref`` (a FourierReference's ``kernel_data``) at
+    phase s, the last footfall at phase ``s_footfall`` (eq. 11, ``fourier_values``): one
+    sample of the law, in one kernel call."""
+    ys, dys, ddys, vs, dvs = fourier_values(s, s_footfall, ref)
+    return law_inputs(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law)
+
+
+def stiffness_control(state, feet, ref_values, p: LawParams) -> LawOutput:
+    """u for the loaded legs, eqs. (17)–(19); ``feet`` = [c1] in SS, [c1, c2] in DS."""
+    double_support = len(feet) == 2
+    c2 = feet[1] if double_support else math.nan
+    return LawOutput(*law_inputs(*state, feet[0], c2, double_support, *ref_values,
+                                 p.kernel_data))

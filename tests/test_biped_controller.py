@@ -208,3 +208,58 @@ def test_copies_are_complete_and_independent():
         twin = copy.copy(kept)
         assert vars(twin) == vars(kept)
         assert [twin.update(v) for v in walk] == outs
+
+
+def biped_outputs(case):
+    """The controller's outputs along ``walk``, one copy updated per sample (as sampled)."""
+    import copy
+    controller, walk = case
+    out = []
+    for v in walk:
+        controller = copy.copy(controller)
+        out.append(vars(controller.update(v)))
+    return out
+
+
+def _synthetic_walk(steps=4, step=0.45, per_step=30):
+    """Sensor values of single supports over alternating feet (hip from 0.15 m behind the
+    stance foot to 0.3 m ahead), each ending in 3 samples of double support."""
+    walk = []
+    for j in range(steps):
+        stance, c = j % 2, j * step
+        for i in range(per_step):
+            x = c - 0.15 + 0.45 * i / per_step
+            y = 0.95 + 0.01 * math.cos(6.0 * x)
+            landed = i >= per_step - 3
+            c_swing = c + step if landed else c - step
+            feet = {stance: c, 1 - stance: c_swing}
+            alpha = {leg: math.atan2(y, foot - x) for leg, foot in feet.items()}
+            contact = {stance: True, 1 - stance: landed}
+            walk.append({"x": x, "y": y, "vx": 0.75 + 0.05 * math.sin(5.0 * x),
+                         "vy": -0.2 * math.sin(6.0 * x), "hip_angle": 0.4 * math.sin(4.0 * x),
+                         "dhip_angle": 1.6 * math.cos(4.0 * x), "alpha_left": alpha[LEFT],
+                         "alpha_right": alpha[RIGHT], "c_left": feet[LEFT],
+                         "c_right": feet[RIGHT], "contact_left": contact[LEFT],
+                         "contact_right": contact[RIGHT]})
+    return walk
+
+
+def test_stiffness_law_compiled_equals_plain_python_to_the_bit(tmp_path):
+    """The stance-knee law runs the S-SLIP law kernel (controller.stiffness_law), here on a
+    measured-step reference (impact term, clamped phase): compiled and plain Python give the
+    same outputs to the bit (tests/test_controller.py checks the kernels themselves)."""
+    from plant._jit import COMPILED
+    from controller.references import FourierReference
+    from test_controller import outputs_without_numba
+    if not COMPILED:
+        pytest.skip("numba is off in this process")
+    ref = FourierReference(np.array([0.96, 0.01, -0.004, 0.002, 0.001]),
+                           np.array([0.72, -0.03, 0.02, 0.01, -0.005]), 0.45, 74 * DEG, 0.95,
+                           v_jump=0.2, v_jump_phase=0.03, v_jump_width=0.01, clamp_phase=True)
+    controller = BipedController(BipedControlParams(hip_in_ds="hold"), ref)
+    controller.start_single_support(LEFT, 75 * DEG, -28.3 * DEG, 0.0)
+    case = (controller, _synthetic_walk())
+    compiled = biped_outputs(case)
+    assert outputs_without_numba(biped_outputs, case, tmp_path) == compiled
+    assert {out["phase"] for out in compiled} == {PHASE_SS, PHASE_DS}
+    assert {out["regime"] for out in compiled} == {1, 2, 3} and compiled[-1]["steps"] == 4

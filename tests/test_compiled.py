@@ -12,6 +12,11 @@ from orchestration.compiled import (PASSIVE_SYSTEM, Start, gait_switch_arguments
 
 EVENT_TIME_TOL = 1e-9     # s
 STATE_REL_TOL = 1e-9      # of each column's largest magnitude over the run
+# u comes from the Tikhonov-damped inverse of the L_g terms, ill-conditioned where a leg is
+# nearly unloaded (touch-down): two independent implementations of the law differ there by
+# the reference's round-off times that gain (measured 4e-9 of max |u| = 1000 N m/rad, while
+# the plant states, which integrate u, agree to 1e-11)
+INPUT_REL_TOL = 1e-8
 SAME_POINT = 1e-11        # s: points this close are the same communication point
 PLANT_STATE = ("plant.x", "plant.y", "plant.vx", "plant.vy")
 CONTROLLER_STATE = ("controller.u_left", "controller.u_right", "controller.h1",
@@ -89,11 +94,12 @@ def test_gait_switch_matches_monolithic(gait_switch):
     reference = monolithic_reference("gait_switch")
     assert gait_switch.stop_reason == reference.stop_reason == "stop_time"
     assert len(gait_switch.data) == len(reference.data)
-    event_dt, rel = agreement(gait_switch, reference,
-                              PLANT_STATE + DISCRETE + CONTROLLER_STATE
+    event_dt, rel = agreement(gait_switch, reference, PLANT_STATE + DISCRETE
                               + ("controller.regime", "controller.segment"))
     assert event_dt < EVENT_TIME_TOL
     assert rel < STATE_REL_TOL
+    _, rel_inputs = agreement(gait_switch, reference, CONTROLLER_STATE)
+    assert rel_inputs < INPUT_REL_TOL
 
 
 def test_gait_switch_converges_within_five_steps(gait_switch):

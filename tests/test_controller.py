@@ -1,8 +1,12 @@
 """The S-SLIP knee-stiffness controller (Sec. III): references, Lie derivatives, the law."""
 import copy
 import math
+import os
 import pickle
+import subprocess
+import sys
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +16,13 @@ from controller.references import (FAST_GAIT, SLOW_GAIT, NestedLeastSquares, ble
                                    design_matrix, fit_series_with_impact, impact_saw,
                                    impact_shape, reference_for, sample_step)
 from controller.stiffness_law import (REGIME_DOUBLE, REGIME_HEIGHT, REGIME_VELOCITY, LawParams,
-                                      damped_solve_2x2, lie_terms, stiffness_control)
+                                      damped_solve_2x2, law_inputs_on_reference, lie_terms,
+                                      stiffness_control)
 from plant import sslip_kernel as k
+from plant._jit import COMPILED
+from plant.codes import PHASE_DS, PHASE_FLIGHT, PHASE_SS
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -90,6 +99,16 @@ def field(state, feet, zetas, p):
     return out
 
 
+def loaded_lie_terms(state, feet, ref_values, law):
+    """:func:`lie_terms` of the legs loaded at ``feet`` ([c1] or [c1, c2]): (h1, L_f h1,
+    L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2])."""
+    double_support = len(feet) == 2
+    h1, lf_h1, lf2_h1, g11, g12, h2, lf_h2, g21, g22 = lie_terms(
+        *state, feet[0], feet[-1] if double_support else math.nan, double_support,
+        *ref_values, law.kernel_data)
+    return h1, lf_h1, lf2_h1, [g11, g12][:len(feet)], h2, lf_h2, [g21, g22][:len(feet)]
+
+
 STATES = {"SS": ((0.03, 0.955, 0.82, -0.05), [0.0]),
           "DS": ((0.25, 0.905, 0.78, 0.02), [0.0, 0.44])}
 
@@ -114,7 +133,7 @@ def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, 
 
     f0 = field(state, feet, z0, paper_params)
     lf_h1_fd = lambda s: grad(h1, s) @ field(s, feet, z0, paper_params)  # noqa: E731
-    terms = lie_terms(state, feet, ref.evaluate(state[0] - c_last), law)
+    terms = loaded_lie_terms(state, feet, ref.evaluate(state[0] - c_last), law)
     h1v, lf_h1, lf2_h1, lg_lf_h1, h2v, lf_h2, lg_h2 = terms
     assert lf_h1 == pytest.approx(lf_h1_fd(state), rel=1e-6, abs=1e-9)
     assert lf2_h1 == pytest.approx(grad(lf_h1_fd, state, 1e-5) @ f0, rel=1e-3, abs=1e-6)
@@ -134,7 +153,7 @@ def test_height_law_places_the_closed_loop_poles(refs, law, paper_params):
     ref = refs["slow"]
     out = stiffness_control(state, feet, ref.evaluate(state[0]), law)
     assert out.regime == REGIME_HEIGHT
-    h1, lf_h1, lf2_h1, lg_lf_h1, *_ = lie_terms(state, feet, ref.evaluate(state[0]), law)
+    h1, lf_h1, lf2_h1, lg_lf_h1, *_ = loaded_lie_terms(state, feet, ref.evaluate(state[0]), law)
     L = lg_lf_h1[0]
     r = -lf2_h1 - law.kd * lf_h1 - law.kp * h1
     ddh1 = lf2_h1 + L * out.u1
@@ -152,7 +171,7 @@ def test_velocity_and_double_support_laws_zero_the_error_dynamics(refs, law):
     state = (0.12, 0.91, 1.4, -0.2)
     values = ref.evaluate(0.12)
     out = stiffness_control(state, [0.0], values, law)
-    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = lie_terms(state, [0.0], values, law)
+    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = loaded_lie_terms(state, [0.0], values, law)
     assert out.regime == REGIME_VELOCITY and law.u_min < out.u1 < law.u_max
     L, r = lg_h2[0], -lf_h2 - law.kv * h2
     assert lf_h2 + L * out.u1 + law.kv * h2 == pytest.approx(
@@ -160,7 +179,7 @@ def test_velocity_and_double_support_laws_zero_the_error_dynamics(refs, law):
     state, feet = (0.12, 0.925, 0.84, -0.35), [0.0, 0.4383]     # just after a slow touch-down
     values = refs["slow"].evaluate(state[0] - feet[-1])
     out = stiffness_control(state, feet, values, law)
-    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = lie_terms(state, feet, values, law)
+    h1, lf_h1, lf2_h1, lg_lf_h1, h2, lf_h2, lg_h2 = loaded_lie_terms(state, feet, values, law)
     assert out.regime == REGIME_DOUBLE
     assert law.u_min < min(out.u1, out.u2) and max(out.u1, out.u2) < law.u_max
     A = np.array([lg_lf_h1, lg_h2])
@@ -410,3 +429,95 @@ def test_series_with_impact_recovers_a_known_drop_and_is_the_joint_least_squares
     sol, best = joint(phase, width)
     assert np.allclose(c, sol[:-1], atol=1e-12) and jump == pytest.approx(sol[-1], abs=1e-12)
     assert all(joint(p, w)[1] >= best * (1 - 1e-12) for w in widths for p in phases[::7])
+
+
+# --- compiled kernels = plain Python kernels, to the bit ----------------------------------
+def outputs_without_numba(function, case, tmp_path):
+    """``function(case)`` computed in a subprocess with VSKWALK_NO_NUMBA=1, where the kernels
+    run as plain Python (as inside an FMU); ``function`` a module-level function of a test
+    module, ``case`` and the result pickled."""
+    case_file, result_file = tmp_path / "case.pkl", tmp_path / "result.pkl"
+    case_file.write_bytes(pickle.dumps(case))
+    script = ("import pickle, sys\n"
+              "sys.path[:0] = [sys.argv[1], sys.argv[2]]\n"
+              "from plant._jit import COMPILED\n"
+              "assert not COMPILED, 'numba still on'\n"
+              f"from {function.__module__} import {function.__name__} as function\n"
+              "result = function(pickle.loads(open(sys.argv[3], 'rb').read()))\n"
+              "open(sys.argv[4], 'wb').write(pickle.dumps(result))\n")
+    module_dir = Path(sys.modules[function.__module__].__file__).parent
+    run = subprocess.run([sys.executable, "-c", script, str(ROOT), str(module_dir),
+                          str(case_file), str(result_file)], check=False, cwd=ROOT,
+                         capture_output=True, text=True, timeout=600,
+                         env=dict(os.environ, VSKWALK_NO_NUMBA="1"))
+    assert run.returncode == 0, run.stderr[-3000:]
+    return pickle.loads(result_file.read_bytes())
+
+
+def kernel_outputs(case):
+    """What the per-sample kernels compute on ``case``: every reference's values and every
+    law's inputs at every sample (references with and without impact term and clamping,
+    blended ones), then a StiffnessController walking ``sslip_inputs`` through a blend."""
+    references, laws, samples, controller, sslip_inputs = case
+    out = []
+    for ref in references:
+        for x, y, vx, vy, c1, c2, double_support, s_footfall in samples:
+            s = x - (c2 if double_support else c1)
+            out.append(ref.evaluate(s, s_footfall))
+            out.extend(law_inputs_on_reference(x, y, vx, vy, c1, c2, double_support, s,
+                                               s_footfall, ref.kernel_data, law.kernel_data)
+                       for law in laws)
+    for inputs in sslip_inputs:
+        controller = copy.copy(controller)
+        out.append(vars(controller.update(*inputs)))
+    return out
+
+
+def _walk_inputs(step=0.44, steps=8, per_step=25):
+    """StiffnessController inputs of a synthetic walk: SS over each foot, then 3 samples of
+    DS onto the next one, a flight sample at the end."""
+    inputs = []
+    for j in range(steps):
+        c = j * step
+        for i in range(per_step):
+            x = c - 0.15 + 0.4 * i / per_step
+            phase, feet = (PHASE_DS, [c, c + step]) if i >= per_step - 3 else (PHASE_SS, [c])
+            inputs.append((x, 0.93 + 0.02 * math.cos(7.0 * x), 0.9 + 0.1 * math.sin(3.0 * x),
+                           -0.3 * math.sin(7.0 * x), phase, j % 2, feet))
+    return inputs + [(inputs[-1][0] + 0.01, 0.96, 0.9, 0.1, PHASE_FLIGHT, 0, [steps * step])]
+
+
+def test_compiled_kernels_equal_plain_python_to_the_bit(refs, law, paper_params, tmp_path):
+    """The monolithic run compiles the kernels, the FMUs run them as plain Python (tests,
+    default hosts), and their results are compared to the bit: the same samples give the
+    same bits both ways (scalar libm functions, fixed summation order, no fastmath)."""
+    if not COMPILED:
+        pytest.skip("numba is off in this process")
+    assert hasattr(law_inputs_on_reference, "py_func")       # a numba dispatcher here
+    rng = np.random.default_rng(17)
+    L0 = paper_params.L0
+    samples = []
+    for _ in range(40):
+        x = rng.uniform(-0.25, 0.3)
+        samples.append((x, rng.uniform(0.86, 0.97), rng.uniform(0.5, 1.6), rng.uniform(-0.6, 0.6),
+                        0.0, math.nan, False, math.nan))
+        samples.append((x, rng.uniform(0.86, 0.94), rng.uniform(0.5, 1.6), rng.uniform(-0.6, 0.6),
+                        x - rng.uniform(0.05, 0.3), x + rng.uniform(0.1, 0.3), True,
+                        rng.uniform(-0.3, 0.1)))
+    y_td = L0 * math.sin(math.radians(70))        # touch-down: the leading leg unloaded
+    samples.append((0.0976, y_td, 0.85, -0.42, 0.0, 0.0976 + L0 * math.cos(math.radians(70)),
+                    True, math.nan))
+    samples.append((0.1, 0.93, 1.0, 0.0, 0.0, math.nan, False, math.nan))    # x − c1 = ε
+    references = [refs["slow"], refs["fast"], blend(refs["slow"], refs["fast"], 0.35),
+                  _measured_step_reference(refs), _measured_step_reference(refs, width=0.0)]
+    narrow = replace(law, zeta_min=law.zeta0 - 5.0, zeta_max=law.zeta0 + 5.0, mu=3e-3)
+    controller = StiffnessController(law, GaitSchedule(
+        [refs["slow"], refs["fast"], refs["slow"]], [0.5, 2.0], blend_steps=3))
+    case = (references, [law, narrow], samples, controller, _walk_inputs())
+    compiled = kernel_outputs(case)
+    plain = outputs_without_numba(kernel_outputs, case, tmp_path)
+    assert len(plain) == len(compiled) == 5 * 82 * 3 + 201
+    assert plain == compiled
+    regimes = {out[2] for out in compiled[:-201] if isinstance(out[2], int)}
+    assert regimes == {REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE}
+    assert {out["segment"] for out in compiled[-201:]} == {0, 1, 2}      # segments walked
