@@ -2,12 +2,16 @@
 asserted.
 
 Both knees, 1 ms communication steps (20 RK4 sub-steps of 50 µs per knee for the vsaUT-II
-model, paper Sec. V), commands and knee angles varying from step to step, given as tuples
-of floats (as the KneeActuator component passes them) and as arrays. The baseline is the previous implementation's ``step``, copied
-below (plain Python, per-step numpy arrays); it runs on the same state, so the printed
-agreement is that of the two implementations. Also the snapshot, restore and deepcopy
-costs. Numba on in this process; the same comparison in plain Python (as inside an FMU,
-VSKWALK_NO_NUMBA=1) runs in a subprocess. Run: ``python benchmarks/bench_vsa.py``.
+model, paper Sec. V), commands and knee angles varying from step to step: ``step`` with
+(left, right) tuples of floats (as the KneeActuator component passes them) and with arrays,
+and ``step_knees`` with the eight floats. The baseline is the previous compiled kernel and
+``step``, copied below (one knee after the other, the drive constants passed as tuples,
+quotients by the constants, the energies in a list); it runs on the same state, so the
+printed agreement is that of the two kernels (round-off: the new one multiplies by
+reciprocals). Also the ideal actuator against its previous numpy ``step``, and the snapshot,
+restore and deepcopy costs. Numba on in this process; the same comparison in plain Python
+(as inside an FMU, VSKWALK_NO_NUMBA=1) runs in a subprocess.
+Run: ``python benchmarks/bench_vsa.py``.
 """
 import copy
 import math
@@ -20,81 +24,120 @@ import numpy as np
 
 import _common  # noqa: F401  (the project root on sys.path)
 from plant import _jit
+from plant._jit import njit
 from plant.ideal_actuator import (IdealActuatorParams, IdealKneeActuator, _jump_energy,
-                                  _lag_energy)
-from plant.vsa import (E_PORT1, E_STOP, N_POWERS, VsaKneeActuator, VsaParams,
-                       pivot_for_stiffness)
+                                  _lag_energy, knee_pair)
+from plant.vsa import (E_PORT1, E_STOP, N_ENERGIES, N_POWERS, STATE_BETA_EQ,
+                       STATE_BETA_EQ_RATE, STATE_ENERGIES, STATE_PIVOT, STATE_PIVOT_RATE,
+                       STATE_STEP_ENERGIES, STATE_TIME, VsaKneeActuator, VsaParams)
 
 ZETA0, BETA0 = 196.6, math.radians(160.0)   # Table I (biped)
 H = 1e-3
 
 
 # ---------------------------------------------------------------------- the baseline
-def _baseline_constants(params: VsaParams) -> tuple:
+def _baseline_drive_constants(params: VsaParams) -> tuple:
     g1 = params.pivot_gain
-    j1 = params.m1_J + params.carriage_mass / (g1 * g1)
+    j1 = params.m1_J + params.carriage_mass / (g1 * g1)   # motor-1 shaft inertia
     n2 = params.gear2_ratio
-    j2 = params.m2_J + params.output_inertia / (n2 * n2)
+    j2 = params.m2_J + params.output_inertia / (n2 * n2)  # motor-2 shaft inertia
     m1 = params.pivot_mass
     w1 = params.pivot_bandwidth
     i2 = params.equilibrium_inertia
     w2 = params.equilibrium_bandwidth
-    return (params.K0, params.lever_length, g1, j1, m1 * w1 * w1, 2.0 * m1 * w1,
-            params.m1_kt, params.m1_R, params.m1_U, params.m1_i_max, params.m1_b,
-            1.0 / params.eta1 - 1.0,
-            n2, j2, i2 * w2 * w2, 2.0 * i2 * w2,
-            params.m2_kt, params.m2_R, params.m2_U, params.m2_i_max, params.m2_b,
-            1.0 / params.eta2 - 1.0, params.omega_friction)
+    return tuple(float(value) for value in (
+        params.K0, params.lever_length, g1, j1, m1 * w1 * w1, 2.0 * m1 * w1,
+        params.m1_kt, params.m1_R, params.m1_U, params.m1_i_max, params.m1_b,
+        1.0 / params.eta1 - 1.0,
+        n2, j2, i2 * w2 * w2, 2.0 * i2 * w2,
+        params.m2_kt, params.m2_R, params.m2_U, params.m2_i_max, params.m2_b,
+        1.0 / params.eta2 - 1.0, params.omega_friction))
 
 
-def _baseline_current(i_cmd, omega, kt, r, u, i_max):
+def _baseline_lever_constants(params: VsaParams) -> tuple:
+    """(K0, L, p_min, p_max, M1): the lever map, its travel and the reflected pivot mass,
+    used for the pivot set point and the hard stops."""
+    return tuple(float(value) for value in (params.K0, params.lever_length, params.p_min,
+                                            params.p_max, params.pivot_mass))
+
+
+@njit(cache=True)
+def _baseline_pivot_set_point(k0: float, length: float, p_min: float, p_max: float,
+                     zeta_cmd: float) -> float:
+    """:func:`pivot_for_stiffness` of one knee, on floats (the same arithmetic)."""
+    p = length / (1.0 + math.sqrt(max(zeta_cmd, 0.0) / k0))
+    return min(max(p, p_min), p_max)
+
+
+@njit(cache=True)
+def _baseline_current(i_cmd: float, omega: float, kt: float, r: float, u: float, i_max: float) -> float:
+    """Amplifier current: the command limited to |i| ≤ i_max and |R i + k_t ω| ≤ U."""
     low = max(-i_max, (-u - kt * omega) / r)
     high = min(i_max, (u - kt * omega) / r)
     return min(max(i_cmd, low), high)
 
 
-def _baseline_rhs(c, p, v, q, w, p_star, q_star, beta, dbeta):
+@njit(cache=True)
+def _baseline_rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star: float,
+         beta: float, dbeta: float):
+    """Derivatives of (p, p', β_eq, β_eq') and the seven powers at one instant."""
     (k0, length, g1, j1, kp1, kd1, kt1, r1, u1, imax1, b1, loss1,
-     n2, j2, kp2, kd2, kt2, r2, u2, imax2, b2, loss2, w_s) = c
+     n2, j2, kp2, kd2, kt2, r2, u2, imax2, b2, loss2, w_s) = drive
     phi = q - beta
     ratio = (length - p) / p
     zeta = k0 * ratio * ratio
     dzeta = -2.0 * k0 * length * (length - p) / (p * p * p)
-    force_p = -0.5 * dzeta * phi * phi
-    tau_s = zeta * phi
+    force_p = -0.5 * dzeta * phi * phi              # spring force on the pivot, +p
+    tau_s = zeta * phi                              # spring torque (knee torque)
+    # drive 1: pivot
     omega1 = g1 * v
     i1 = _baseline_current((kp1 * (p_star - p) - kd1 * v - force_p) / (g1 * kt1), omega1,
-                           kt1, r1, u1, imax1)
+                  kt1, r1, u1, imax1)
     load1 = force_p / g1
     fric1 = loss1 * abs(load1) * math.tanh(omega1 / w_s) + b1 * omega1
     domega1 = (kt1 * i1 - fric1 + load1) / j1
+    # drive 2: equilibrium
     omega2 = n2 * w
     i2 = _baseline_current((kp2 * (q_star - q) - kd2 * w + tau_s) / (n2 * kt2), omega2,
-                           kt2, r2, u2, imax2)
+                  kt2, r2, u2, imax2)
     load2 = -tau_s / n2
     fric2 = loss2 * abs(load2) * math.tanh(omega2 / w_s) + b2 * omega2
     domega2 = (kt2 * i2 - fric2 + load2) / j2
-    powers = ((r1 * i1 + kt1 * omega1) * i1, (r2 * i2 + kt2 * omega2) * i2,
-              r1 * i1 * i1 + fric1 * omega1, r2 * i2 * i2 + fric2 * omega2,
-              -force_p * v, tau_s * w, tau_s * dbeta)
+    powers = ((r1 * i1 + kt1 * omega1) * i1,        # electrical, motor 1
+              (r2 * i2 + kt2 * omega2) * i2,        # electrical, motor 2
+              r1 * i1 * i1 + fric1 * omega1,        # Joule + friction, drive 1
+              r2 * i2 * i2 + fric2 * omega2,        # Joule + friction, drive 2
+              -force_p * v,                         # into the spring via the pivot
+              tau_s * w,                            # into the spring via β_eq
+              tau_s * dbeta)                        # from the spring to the knee
     return v, domega1 / g1, w, domega2 / n2, powers
 
 
-def _baseline_substeps(c, p_lo, p_hi, m1, x, acc, n, hs, p_star, q_star, beta, dbeta):
-    p, v, q, w = x
-    k0, length = c[0], c[1]
+@njit(cache=True)
+def _baseline_advance_knee(drive: tuple, lever: tuple, state, knee: int, n: int, hs: float,
+                  zeta_cmd: float, q_star: float, beta: float, dbeta: float):
+    """Advance one knee's part of ``state`` (its vsaUT-II drives, Sec. V) over n RK4
+    sub-steps of hs with the commands held: its step energies become those of these
+    sub-steps, and are added to its cumulative energies."""
+    k0, length, p_lo, p_hi, m1 = lever
+    p_star = _baseline_pivot_set_point(k0, length, p_lo, p_hi, zeta_cmd)
+    p = float(state[STATE_PIVOT + knee])
+    v = float(state[STATE_PIVOT_RATE + knee])
+    q = float(state[STATE_BETA_EQ + knee])
+    w = float(state[STATE_BETA_EQ_RATE + knee])
+    acc = [0.0] * N_ENERGIES
     for k in range(n):
         b0 = beta + dbeta * (k * hs)
         bm = beta + dbeta * ((k + 0.5) * hs)
         b1 = beta + dbeta * ((k + 1) * hs)
-        d1 = _baseline_rhs(c, p, v, q, w, p_star, q_star, b0, dbeta)
+        d1 = _baseline_rhs(drive, p, v, q, w, p_star, q_star, b0, dbeta)
         h2 = 0.5 * hs
-        d2 = _baseline_rhs(c, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2],
-                           w + h2 * d1[3], p_star, q_star, bm, dbeta)
-        d3 = _baseline_rhs(c, p + h2 * d2[0], v + h2 * d2[1], q + h2 * d2[2],
-                           w + h2 * d2[3], p_star, q_star, bm, dbeta)
-        d4 = _baseline_rhs(c, p + hs * d3[0], v + hs * d3[1], q + hs * d3[2],
-                           w + hs * d3[3], p_star, q_star, b1, dbeta)
+        d2 = _baseline_rhs(drive, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2], w + h2 * d1[3],
+                  p_star, q_star, bm, dbeta)
+        d3 = _baseline_rhs(drive, p + h2 * d2[0], v + h2 * d2[1], q + h2 * d2[2], w + h2 * d2[3],
+                  p_star, q_star, bm, dbeta)
+        d4 = _baseline_rhs(drive, p + hs * d3[0], v + hs * d3[1], q + hs * d3[2], w + hs * d3[3],
+                  p_star, q_star, b1, dbeta)
         h6 = hs / 6.0
         p += h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
         v += h6 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1])
@@ -102,7 +145,7 @@ def _baseline_substeps(c, p_lo, p_hi, m1, x, acc, n, hs, p_star, q_star, beta, d
         w += h6 * (d1[3] + 2.0 * d2[3] + 2.0 * d3[3] + d4[3])
         for j in range(N_POWERS):
             acc[j] += h6 * (d1[4][j] + 2.0 * d2[4][j] + 2.0 * d3[4][j] + d4[4][j])
-        if p < p_lo or p > p_hi:
+        if p < p_lo or p > p_hi:  # rigid inelastic hard stop of the pivot travel
             p_stop = p_lo if p < p_lo else p_hi
             phi = q - b1
             r_old, r_new = (length - p) / p, (length - p_stop) / p_stop
@@ -110,39 +153,49 @@ def _baseline_substeps(c, p_lo, p_hi, m1, x, acc, n, hs, p_star, q_star, beta, d
             acc[E_STOP] += 0.5 * m1 * v * v - delta_spring
             acc[E_PORT1] += delta_spring
             p, v = p_stop, 0.0
-    x[0], x[1], x[2], x[3] = p, v, q, w
+    state[STATE_PIVOT + knee] = p
+    state[STATE_PIVOT_RATE + knee] = v
+    state[STATE_BETA_EQ + knee] = q
+    state[STATE_BETA_EQ_RATE + knee] = w
+    for j in range(N_ENERGIES):
+        state[STATE_STEP_ENERGIES + N_ENERGIES * knee + j] = acc[j]
+        state[STATE_ENERGIES + N_ENERGIES * knee + j] += acc[j]
+
+
+@njit(cache=True)
+def _baseline_advance_knees(drive: tuple, lever: tuple, state, h: float, n: int,
+                   zeta_cmd_left: float, zeta_cmd_right: float,
+                   beta_eq_cmd_left: float, beta_eq_cmd_right: float,
+                   beta_left: float, beta_right: float, dbeta_left: float, dbeta_right: float):
+    """Advance both knees over one communication step h split into n equal sub-steps
+    (``drive``: :func:`_baseline_drive_constants`, ``lever``: :func:`_baseline_lever_constants`)."""
+    hs = h / n
+    _baseline_advance_knee(drive, lever, state, 0, n, hs, zeta_cmd_left, beta_eq_cmd_left, beta_left,
+                  dbeta_left)
+    _baseline_advance_knee(drive, lever, state, 1, n, hs, zeta_cmd_right, beta_eq_cmd_right, beta_right,
+                  dbeta_right)
+    state[STATE_TIME] += h
+
+
+# ---------------------------------------------------------------------- model
 
 
 class BaselineVsa(VsaKneeActuator):
-    """The previous ``VsaKneeActuator.step`` (writes the same public state)."""
+    """The previous ``VsaKneeActuator.step``: the kernel above on the same state layout."""
 
     def __init__(self, params, zeta_cmd, beta_eq_cmd):
         super().__init__(params, zeta_cmd, beta_eq_cmd)
-        self._c = _baseline_constants(params)
+        self._drive = _baseline_drive_constants(params)
+        self._lever = _baseline_lever_constants(params)
 
     def step(self, h, zeta_cmd, beta_eq_cmd, beta, dbeta):
         if not h > 0.0:
             raise ValueError(f"step size must be > 0 s, got {h!r}")
-        params = self.params
-        n = max(1, math.ceil(h / params.substep - 1e-9))
-        hs = h / n
-        p_star = pivot_for_stiffness(params, np.broadcast_to(zeta_cmd, (2,)))
-        q_star = np.broadcast_to(np.asarray(beta_eq_cmd, dtype=float), (2,))
-        beta = np.broadcast_to(np.asarray(beta, dtype=float), (2,))
-        dbeta = np.broadcast_to(np.asarray(dbeta, dtype=float), (2,))
-        self.step_energies = np.zeros((2, 8))
-        m1 = params.pivot_mass
-        for k in range(2):
-            x = [float(self.p[k]), float(self.dp[k]), float(self.beta_eq[k]),
-                 float(self.dbeta_eq[k])]
-            acc = [0.0] * 8
-            _baseline_substeps(self._c, params.p_min, params.p_max, m1, x, acc, n, hs,
-                               float(p_star[k]), float(q_star[k]), float(beta[k]),
-                               float(dbeta[k]))
-            self.p[k], self.dp[k], self.beta_eq[k], self.dbeta_eq[k] = x
-            self.step_energies[k] = acc
-        self.energies += self.step_energies
-        self.time += h
+        h = float(h)
+        n = max(1, math.ceil(h / self.params.substep - 1e-9))
+        _baseline_advance_knees(self._drive, self._lever, self._state, h, n,
+                                *knee_pair(zeta_cmd), *knee_pair(beta_eq_cmd),
+                                *knee_pair(beta), *knee_pair(dbeta))
 
 
 class BaselineIdeal(IdealKneeActuator):
@@ -224,18 +277,32 @@ def ideal(tau, cls=IdealKneeActuator):
     return cls(IdealActuatorParams(tau=tau), (175.0, 175.0), (BETA0, BETA0))
 
 
+def cost_per_step_knees(actuator, rows, repeats=5):
+    """:func:`cost_per_step` of ``step_knees`` on the rows' floats."""
+    flat = [sum(row, ()) for row in rows]
+    best = math.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for values in flat:
+            actuator.step_knees(H, *values)
+        best = min(best, (time.perf_counter() - t) / len(flat))
+    return best
+
+
 def report():
     mode = "numba" if _jit.COMPILED else "plain Python"
     print(f"kernels: {mode}; both knees, h = {H * 1e3:g} ms")
     tuples, arrays = inputs(600, False), inputs(600, True)
     vsa().step(H, *tuples[0])                     # compile (or load the cache) outside
-    print("  VsaKneeActuator.step     new (us)   old (us)   old/new")
-    for name, rows in (("tuples", tuples), ("arrays", arrays)):
-        t_new = cost_per_step(vsa(), rows if _jit.COMPILED else rows[:100],
-                              repeats=20 if _jit.COMPILED else 5)
-        t_old = cost_per_step(vsa(cls=BaselineVsa), rows[:100])
-        print(f"    inputs as {name:8s}   {t_new * 1e6:8.2f}   {t_old * 1e6:8.1f}   "
-              f"{t_old / t_new:7.1f}x")
+    vsa(cls=BaselineVsa).step(H, *tuples[0])
+    rows, repeats = (tuples, 20) if _jit.COMPILED else (tuples[:100], 3)
+    print("  VsaKneeActuator          new (us)   old (us)   old/new   (old: step with tuples)")
+    t_old = cost_per_step(vsa(cls=BaselineVsa), rows, repeats)
+    for name, t_new in (
+            ("step, tuples", cost_per_step(vsa(), rows, repeats)),
+            ("step, arrays", cost_per_step(vsa(), arrays[:len(rows)], repeats)),
+            ("step_knees, floats", cost_per_step_knees(vsa(), rows, repeats))):
+        print(f"    {name:20s} {t_new * 1e6:8.2f}   {t_old * 1e6:8.2f}   {t_old / t_new:7.2f}x")
     new, old = vsa((1200.0, 0.05)), vsa((1200.0, 0.05), BaselineVsa)
     new.dp = old.dp = (-0.3, 0.3)                 # flung at the stiff and the soft stop
     difference = agreement(new, old, tuples)

@@ -40,6 +40,7 @@ from .biped_model import (
     H_EVENT,
     H_S,
     H_STEP,
+    H_STEP_LATER,
     H_T,
     H_U,
     HS_SIZE,
@@ -50,6 +51,7 @@ from .biped_model import (
     LEFT,
     NQ,
     NS,
+    NU,
     P_YFALL,
     RIGHT,
     U_BEQ,
@@ -58,7 +60,7 @@ from .biped_model import (
     BipedParams,
     leg_length,
 )
-from .dop853 import integrate
+from .dop853 import integrate, rhs_workspace, workspace
 from .params import ParameterError, check_finite, check_positive
 
 # "DOP853": the compiled integrator of plant/dop853.py; "scipy-DOP853": scipy's solver
@@ -102,8 +104,9 @@ _ZETA_L, _BEQ_L, _TAU = H_U + U_ZETA, H_U + U_BEQ, H_U + U_TAU   # input slots o
 
 
 @njit(cache=True)
-def fill_outputs(hs, P, out):
-    """All outputs at the state and inputs in hs, in the order of OUTPUTS (booleans 0/1).
+def fill_outputs(hs, P, out, work):
+    """All outputs at the state and inputs in hs, in the order of OUTPUTS (booleans 0/1);
+    ``work``: plant.dop853.workspace().
 
     Roles (functions of the state): phase 4 (fallen) below y_fall, else 2 with both feet
     in contact (contact function <= 0), 1 with one, 3 with none; stance leg the loaded foot in SS, the rear foot in DS,
@@ -111,11 +114,10 @@ def fill_outputs(hs, P, out):
     lift-off indicator: the larger of the feet's contact functions (plant.contact.contact_gap),
     negative exactly in double support.
     """
-    s = hs[H_S:H_U].copy()
-    u = hs[H_U:H_STEP].copy()
-    ds = np.empty(NS)
-    D = np.empty(D_SIZE)
-    bm.evaluate(s, P, u, ds, D)
+    s = hs[H_S:H_U]
+    u = hs[H_U:H_U + NU]
+    ds, D, M, Q = rhs_workspace(work)
+    bm.evaluate(s, P, u, ds, D, M, Q)
     x, y = s[IX], s[IY]
     out[O_X], out[O_Y], out[O_VX], out[O_VY] = x, y, s[NQ + IX], s[NQ + IY]
     for i in range(2):
@@ -246,8 +248,9 @@ class BipedSimulator:
         self.hs[H_S:H_U] = state
         if params.pin_hip:
             self.hs[H_S + NQ + IX] = self.hs[H_S + NQ + IY] = 0.0
-        self.hs[H_STEP] = 1e-4
+        self.hs[H_STEP] = self.hs[H_STEP_LATER] = 1e-4
         self.hs[H_EVENT] = math.nan
+        self._work = workspace()
         self._outputs = None
         z = zeta or (params.zeta0, params.zeta0)
         b = beta_eq or (params.beta0, params.beta0)
@@ -311,7 +314,8 @@ class BipedSimulator:
         if self.method == "scipy-DOP853":
             self._advance_scipy(t_end)
             return
-        reached = integrate(self.hs, self.P, t_end, self.rtol, self.atol, self.max_step)
+        reached = integrate(self.hs, self.P, t_end, self.rtol, self.atol, self.max_step,
+                            self._work)
         if reached < t_end:
             raise RuntimeError(f"biped integration failed at t = {reached!r}: step size "
                                "below 10 ulp of t")
@@ -321,12 +325,11 @@ class BipedSimulator:
         t0 = self.hs[H_T]
         if t_end == t0:
             return
-        u = self.hs[H_U:H_STEP].copy()
-        ds = np.empty(NS)
-        D = np.empty(D_SIZE)
+        u = self.hs[H_U:H_U + NU].copy()
+        ds, D, M, Q = rhs_workspace(self._work)
 
         def fun(t, s):
-            bm.evaluate(s, self.P, u, ds, D)
+            bm.evaluate(s, self.P, u, ds, D, M, Q)
             return ds.copy()
 
         solver = DOP853(fun, t0, self.hs[H_S:H_U].copy(), t_end, rtol=self.rtol,
@@ -347,6 +350,7 @@ class BipedSimulator:
     def __deepcopy__(self, memo):
         twin = copy.copy(self)
         twin.hs = self.hs.copy()
+        twin._work = workspace()
         return twin
 
     def snapshot(self) -> np.ndarray:
@@ -388,7 +392,8 @@ class BipedSimulator:
         """(ds/dt, diagnostics) at the current state and inputs."""
         ds = np.empty(NS)
         D = np.empty(D_SIZE)
-        bm.evaluate(self.hs[H_S:H_U].copy(), self.P, self.hs[H_U:H_STEP].copy(), ds, D)
+        bm.evaluate(self.hs[H_S:H_U].copy(), self.P, self.hs[H_U:H_U + NU].copy(), ds, D,
+                    np.empty((NQ, NQ)), np.empty(NQ))
         return ds, D
 
     def mass_matrix(self) -> np.ndarray:
@@ -400,7 +405,7 @@ class BipedSimulator:
         computed once per state and inputs."""
         if self._outputs is None:
             out = np.empty(len(OUTPUTS))
-            fill_outputs(self.hs, self.P, out)
+            fill_outputs(self.hs, self.P, out, self._work)
             out.flags.writeable = False
             self._outputs = out
         return self._outputs

@@ -66,8 +66,9 @@ D_SIZE = 27
 H_T = 0                  # time
 H_S = 1                  # state s, NS entries
 H_U = H_S + NS           # inputs u, NU entries
-H_STEP = H_U + NU        # the integrator's next step size
-H_EVENT = H_STEP + 1     # time of the last contact change located by the latest advance, or NaN
+H_STEP = H_U + NU        # the integrator's size for the first step of the next call
+H_STEP_LATER = H_STEP + 1    # and for the steps after it (plant/dop853.py)
+H_EVENT = H_STEP_LATER + 1   # time of the last contact change located by the latest advance, or NaN
 HS_SIZE = H_EVENT + 1
 
 
@@ -181,9 +182,10 @@ def leg_length(beta: float, lam1: float, lam2: float) -> float:
 
 
 # --------------------------------------------------------------------------------------
-# numeric kernel
+# numeric kernel (the helpers of ``dynamics`` are inlined into it: a compiled call of a
+# function that takes arrays costs reference counting, a third of the right-hand side)
 # --------------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_point(M, Q, m, g, i, a, b, ct, st, cp, sp, wt, wp, fx, fy):
     """Add a point mass m at H + a e(θ_i) + b e(φ_i) of leg i to M and Q, with an applied
     force (fx, fy) besides gravity g; (ct, st, cp, sp) = cos/sin of θ_i, φ_i, (wt, wp) their
@@ -215,7 +217,7 @@ def _add_point(M, Q, m, g, i, a, b, ct, st, cp, sp, wt, wp, fx, fy):
     M[be, be] += m * (jbx * jbx + jby * jby)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_leg(M, Q, s, P, i, ct, st, cp, sp, ft, fn, g):
     """Leg i's two bodies (COM points and rotational inertia) and the ground force (ft, fn)
     at its foot, into M and Q; (ct, st, cp, sp) = cos/sin of θ_i and φ_i."""
@@ -233,7 +235,7 @@ def _add_leg(M, Q, s, P, i, ct, st, cp, sp, ft, fn, g):
     M[b, b] += P[P_J2]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_rotor(M, P):
     """The hip rotor's reflected inertia J_m on the relative coordinate θ_r − θ_l."""
     jm = P[P_JM]
@@ -243,7 +245,7 @@ def _add_rotor(M, P):
     M[ITH + 1, ITH] -= jm
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _foot_point(s, P, i, ct, st, cp, sp):
     """(x_F, y_F, ẋ_F, ẏ_F) of foot i from cos/sin of θ_i and φ_i."""
     l1, l2 = P[P_LAM1], P[P_LAM2]
@@ -285,7 +287,7 @@ def mass_matrix(s, P):
     return M
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _cholesky_solve(M, b, x):
     """x = M⁻¹ b for a small SPD matrix M, by Cholesky; the factor L replaces M's lower
     triangle (the upper one is left as it was)."""
@@ -317,7 +319,6 @@ def dynamics(s, P, u, ds, D, M, Q):
     """Fill ds = ds/dt and the forces, torques and powers of the diagnostics D (not the
     energies). M (6×6) and Q (6) are workspace; M is left holding the Cholesky factor of the
     mass matrix in its lower triangle."""
-    dq = s[NQ:2 * NQ]
     for r in range(NQ):
         Q[r] = 0.0
         for c in range(NQ):
@@ -346,7 +347,7 @@ def dynamics(s, P, u, ds, D, M, Q):
     # knees: spring to the actuator's equilibrium, hard stops, viscous friction
     for i in range(2):
         b = s[IBE + i]
-        db = dq[IBE + i]
+        db = s[NQ + IBE + i]
         tau = u[U_ZETA + i] * (u[U_BEQ + i] - b) - P[P_BKNEE] * db
         p = P[P_BMIN] - b
         if p > 0.0:
@@ -359,7 +360,7 @@ def dynamics(s, P, u, ds, D, M, Q):
         Q[IBE + i] += tau
         D[D_TKNEE + i] = tau
     # hip: motor torque on the relative angle θ_r − θ_l, plus viscous friction
-    w = dq[ITH + 1] - dq[ITH]
+    w = s[NQ + ITH + 1] - s[NQ + ITH]
     tau_h, cur, volt, pel = motor_output(u[U_TAU], w, P[P_MOTOR:P_MOTOR + MOTOR_SIZE])
     t_hip = tau_h - P[P_BHIP] * w
     Q[ITH + 1] += t_hip
@@ -373,15 +374,15 @@ def dynamics(s, P, u, ds, D, M, Q):
             M[k, k] = 1.0
             Q[k] = 0.0
     for k in range(NQ):
-        ds[k] = dq[k]
+        ds[k] = s[NQ + k]
     _cholesky_solve(M, Q, ds[NQ:2 * NQ])      # M q̈ = Q
 
 
 @njit(cache=True)
-def evaluate(s, P, u, ds, D):
-    """Fill ds = ds/dt and the diagnostics D (forces, torques, power, energies)."""
-    M = np.empty((NQ, NQ))
-    dynamics(s, P, u, ds, D, M, np.empty(NQ))
+def evaluate(s, P, u, ds, D, M, Q):
+    """Fill ds = ds/dt and the diagnostics D (forces, torques, power, energies); M and Q
+    are the workspace of :func:`dynamics`."""
+    dynamics(s, P, u, ds, D, M, Q)
     # E_kin = ½ q̇ᵀ M q̇ = ½ |Lᵀ q̇|² (pinned: the reduced M, and ẋ = ẏ = 0)
     ek = 0.0
     for j in range(NQ):

@@ -220,9 +220,7 @@ class Component:
         bad = self._first_non_finite_input()
         if bad is not None:
             raise ComponentError(f"input {bad} = {self[bad]!r} is not finite at t = {t!r} s")
-        if self._pending == _INPUTS_CHANGED:
-            self._refresh()
-        running = self.advance(t, h) is not False
+        running = self.advance(t, h) is not False   # (outputs after it: no refresh before)
         self.time = t + h
         self._pending = _FRESH if self.holds_outputs else _STEPPED
         self._awaiting_inputs = self.holds_outputs

@@ -308,9 +308,10 @@ class KneeActuatorComponent(Component):
     def compute_outputs(self):
         actuator = self.actuator
         if self["mode"] == MODE_VSAUT2:
-            self._publish("zeta", actuator.zeta.tolist())
-            self._publish("beta_eq", actuator.beta_eq.tolist())
-            self._publish("pivot", actuator.p.tolist())
+            zeta_l, zeta_r, beta_eq_l, beta_eq_r, pivot_l, pivot_r = actuator.knee_values()
+            self._publish("zeta", (zeta_l, zeta_r))
+            self._publish("beta_eq", (beta_eq_l, beta_eq_r))
+            self._publish("pivot", (pivot_l, pivot_r))
         elif actuator.params.tau == 0.0:     # direct feedthrough of the commands
             self._publish("zeta", self._clipped(self._knees("zeta_cmd")))
             self._publish("beta_eq", self._knees("beta_eq_cmd"))
@@ -319,12 +320,14 @@ class KneeActuatorComponent(Component):
             self._publish("beta_eq", actuator.beta_eq.tolist())
 
     def advance(self, t, h):
-        self.actuator.step(h, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"),
-                           self._knees("beta"), self._knees("dbeta"))
         if self["mode"] == MODE_IDEAL:
+            self.actuator.step(h, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"),
+                               self._knees("beta"), self._knees("dbeta"))
             self._publish("power", self.actuator.power.tolist())
             self._publish("E_act", self.actuator.energy.tolist())
             return True
+        self.actuator.step_knees(h, *self._knees("zeta_cmd"), *self._knees("beta_eq_cmd"),
+                                 *self._knees("beta"), *self._knees("dbeta"))
         left, right = self.actuator.step_energies.tolist()
         spring = (left[E_PORT1] + left[E_PORT2], right[E_PORT1] + right[E_PORT2])
         self._publish("E_act", spring)

@@ -2,9 +2,16 @@
 
 Tableau, error norm and step-size control are scipy's DOP853 (the coefficients imported from
 scipy, as in plant/sslip_kernel.py), written out over the 14 state entries so that one
-compiled call integrates a whole communication step. Steps never exceed ``max_step``; the
-size reached is kept in the simulator's state array ``hs`` for the next call (when a step is
-cut short at ``t_end``, the larger of the proposal before and after it).
+compiled call integrates a whole communication step. Steps never exceed ``max_step``.
+
+Two step sizes are carried from call to call in the simulator's state array ``hs``: the size
+proposed after a call's first step (hs[H_STEP]) starts the next call, the size proposed after
+its last step (hs[H_STEP_LATER]) continues it (its second step takes the larger of the two
+proposals). The inputs jump at every call (knee and hip torques), and in the walk a call's
+first step has up to ten times the error of an equal step later in the same call: the
+jump excites a fast, quickly damped transient. Carrying one size (the one reached at the
+end of the call) made the first step of most calls fail its error test once or twice. A
+step cut short at ``t_end`` keeps the size it tried.
 
 Contact changes are located by the integrator. The Hunt–Crossley force (plant/contact.py)
 is continuous but not smooth where a foot's contact state changes — at touch-down
@@ -26,10 +33,12 @@ from .biped_model import (
     H_EVENT,
     H_S,
     H_STEP,
+    H_STEP_LATER,
     H_T,
     H_U,
     NQ,
     NS,
+    NU,
     P_CONTACT,
     contact_gaps,
     dynamics,
@@ -44,6 +53,33 @@ SAFETY, MIN_FACTOR, MAX_FACTOR = 0.9, 0.2, 10.0
 ERROR_EXPONENT = -1.0 / 8.0     # scipy: −1 / (error estimator order 7 + 1)
 T_TOL = 1e-12                   # width of the final bracket around a contact change (s)
 LOCATE_ITERATIONS = 100
+
+# Layout of the workspace (one flat float64 array per simulator, see workspace()): the
+# integrator's state vectors, the stages K (N_STAGES + 1 rows of NS), the workspace of
+# plant.biped_model.dynamics (D, M, Q) and the contact functions at the step's start, end
+# and trial point (2 each).
+(W_S, W_F, W_S_NEW, W_S_TRIAL, W_TMP) = (k * NS for k in range(5))
+W_K = 5 * NS
+W_D = W_K + (N_STAGES + 1) * NS
+W_M = W_D + D_SIZE
+W_Q = W_M + NQ * NQ
+W_G0 = W_Q + NQ
+W_G1 = W_G0 + 2
+W_G_TRIAL = W_G1 + 2
+WORK_SIZE = W_G_TRIAL + 2
+
+
+def workspace() -> np.ndarray:
+    """Scratch memory of :func:`integrate` and :func:`rhs_workspace`: allocated once per
+    simulator, nothing in it outlives a call."""
+    return np.zeros(WORK_SIZE)
+
+
+@njit(cache=True, inline="always")
+def rhs_workspace(work):
+    """(ds, D, M, Q): views of ``work`` for one plant.biped_model.dynamics/evaluate call."""
+    return (work[W_F:W_F + NS], work[W_D:W_M], work[W_M:W_Q].reshape((NQ, NQ)),
+            work[W_Q:W_G0])
 
 
 @njit(cache=True)
@@ -115,27 +151,32 @@ def locate_contact_change(foot, h, ga, gb, s, f, P, u, rtol, atol, K, s_trial, t
 
 
 @njit(cache=True)
-def integrate(hs, P, t_end, rtol, atol, max_step):
+def integrate(hs, P, t_end, rtol, atol, max_step, work):
     """Advance hs (layout H_* of plant.biped_model) from its time to t_end with the inputs it
     holds, landing a step on every contact change (hs[H_EVENT]: the last one's time, NaN if
-    none). Returns the time reached: t_end, or less if the step size underflowed (hs is then
-    left unchanged)."""
-    s = hs[H_S:H_U].copy()
-    u = hs[H_U:H_STEP].copy()
-    f = np.empty(NS)
-    s_new = np.empty(NS)
-    s_trial = np.empty(NS)
-    tmp = np.empty(NS)
-    K = np.empty((N_STAGES + 1, NS))
-    W = (np.empty(D_SIZE), np.empty((NQ, NQ)), np.empty(NQ))
-    g0 = np.empty(2)
-    g1 = np.empty(2)
-    g_trial = np.empty(2)
+    none); ``work``: :func:`workspace`. Returns the time reached: t_end, or less if the step
+    size underflowed (hs is then left unchanged)."""
+    s = work[W_S:W_S + NS]
+    for i in range(NS):
+        s[i] = hs[H_S + i]
+    u = hs[H_U:H_U + NU]
+    f, D, M, Q = rhs_workspace(work)
+    W = (D, M, Q)
+    s_new = work[W_S_NEW:W_S_NEW + NS]
+    s_trial = work[W_S_TRIAL:W_S_TRIAL + NS]
+    tmp = work[W_TMP:W_TMP + NS]
+    K = work[W_K:W_D].reshape((N_STAGES + 1, NS))
+    g0 = work[W_G0:W_G1]
+    g1 = work[W_G1:W_G_TRIAL]
+    g_trial = work[W_G_TRIAL:WORK_SIZE]
     watch = P[P_CONTACT] != 0.0
-    dynamics(s, P, u, f, W[0], W[1], W[2])
+    dynamics(s, P, u, f, D, M, Q)
     contact_gaps(s, P, g0)
     t = hs[H_T]
-    h = min(hs[H_STEP], max_step)
+    h = min(hs[H_STEP], max_step)               # the call's first step
+    h_later = min(hs[H_STEP_LATER], max_step)   # the steps after it
+    h_first = h
+    steps = 0
     event_time = math.nan
     while t < t_end:
         remaining = t_end - t
@@ -156,10 +197,14 @@ def integrate(hs, P, t_end, rtol, atol, max_step):
         grow = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** ERROR_EXPONENT)
         if rejected:
             grow = min(1.0, grow)
-        h = h_try * grow
-        if h_try < h_abs:       # cut short at t_end: keep the unclipped proposal
-            h = max(h_abs, h)
-        h = min(h, max_step)
+        # the next size; a step cut short at t_end keeps the size tried before the cut
+        h = h_abs if h_try < h_abs else min(h_try * grow, max_step)
+        steps += 1
+        if steps == 1:          # the first step of a call, and the sizes after it
+            h_first = h
+            h = max(h, h_later)
+        else:
+            h_later = h
         tau = h_try
         foot = -1
         if watch:
@@ -181,7 +226,9 @@ def integrate(hs, P, t_end, rtol, atol, max_step):
             s[i] = s_new[i]
             f[i] = K[N_STAGES, i]
     hs[H_T] = t
-    hs[H_S:H_U] = s
-    hs[H_STEP] = h
+    for i in range(NS):
+        hs[H_S + i] = s[i]
+    hs[H_STEP] = h_first
+    hs[H_STEP_LATER] = h_later
     hs[H_EVENT] = event_time
     return t

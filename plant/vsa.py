@@ -232,7 +232,8 @@ STATE_SIZE = STATE_TIME + 1
 
 
 def _drive_constants(params: VsaParams) -> tuple:
-    """Floats of the two drives used by :func:`_rhs`, in its fixed order."""
+    """Floats of the two drives used by :func:`_rhs`, in its fixed order; divisors as
+    reciprocals (a product is cheaper than a quotient)."""
     g1 = params.pivot_gain
     j1 = params.m1_J + params.carriage_mass / (g1 * g1)   # motor-1 shaft inertia
     n2 = params.gear2_ratio
@@ -242,22 +243,40 @@ def _drive_constants(params: VsaParams) -> tuple:
     i2 = params.equilibrium_inertia
     w2 = params.equilibrium_bandwidth
     return tuple(float(value) for value in (
-        params.K0, params.lever_length, g1, j1, m1 * w1 * w1, 2.0 * m1 * w1,
-        params.m1_kt, params.m1_R, params.m1_U, params.m1_i_max, params.m1_b,
-        1.0 / params.eta1 - 1.0,
-        n2, j2, i2 * w2 * w2, 2.0 * i2 * w2,
-        params.m2_kt, params.m2_R, params.m2_U, params.m2_i_max, params.m2_b,
-        1.0 / params.eta2 - 1.0, params.omega_friction))
+        params.K0, params.lever_length, g1, 1.0 / g1, 1.0 / j1, m1 * w1 * w1, 2.0 * m1 * w1,
+        params.m1_kt, 1.0 / (g1 * params.m1_kt), params.m1_R, 1.0 / params.m1_R, params.m1_U,
+        params.m1_i_max, params.m1_b, 1.0 / params.eta1 - 1.0,
+        n2, 1.0 / n2, 1.0 / j2, i2 * w2 * w2, 2.0 * i2 * w2,
+        params.m2_kt, 1.0 / (n2 * params.m2_kt), params.m2_R, 1.0 / params.m2_R, params.m2_U,
+        params.m2_i_max, params.m2_b, 1.0 / params.eta2 - 1.0, 1.0 / params.omega_friction))
 
 
-def _lever_constants(params: VsaParams) -> tuple:
-    """(K0, L, p_min, p_max, M1): the lever map, its travel and the reflected pivot mass,
-    used for the pivot set point and the hard stops."""
-    return tuple(float(value) for value in (params.K0, params.lever_length, params.p_min,
-                                            params.p_max, params.pivot_mass))
+N_DRIVE = 29            # floats of _drive_constants, the entries _drive_tuple reads
+C_P_MIN, C_P_MAX, C_PIVOT_MASS = N_DRIVE, N_DRIVE + 1, N_DRIVE + 2
 
 
-@njit(cache=True)
+def _kernel_constants(params: VsaParams) -> np.ndarray:
+    """The constants of :func:`_advance_knees` as one float64 array (numba's dispatcher
+    takes an array faster than tuples): :func:`_drive_constants`, then the pivot travel
+    [p_min, p_max] and the reflected pivot mass M1 of the hard stops."""
+    return np.array(_drive_constants(params) + (float(params.p_min), float(params.p_max),
+                                                float(params.pivot_mass)))
+
+
+@njit(cache=True, inline="always")
+def _drive_tuple(c):
+    """The :func:`_drive_constants` part of the constants array as the tuple of floats
+    :func:`_rhs` unpacks (values, not loads that a store into the state might alias; Python
+    floats in plain Python, where numpy scalars would be slow)."""
+    return (float(c[0]), float(c[1]), float(c[2]), float(c[3]), float(c[4]),
+            float(c[5]), float(c[6]), float(c[7]), float(c[8]), float(c[9]),
+            float(c[10]), float(c[11]), float(c[12]), float(c[13]), float(c[14]),
+            float(c[15]), float(c[16]), float(c[17]), float(c[18]), float(c[19]),
+            float(c[20]), float(c[21]), float(c[22]), float(c[23]), float(c[24]),
+            float(c[25]), float(c[26]), float(c[27]), float(c[28]))
+
+
+@njit(cache=True, inline="always")
 def _pivot_set_point(k0: float, length: float, p_min: float, p_max: float,
                      zeta_cmd: float) -> float:
     """:func:`pivot_for_stiffness` of one knee, on floats (the same arithmetic)."""
@@ -265,40 +284,44 @@ def _pivot_set_point(k0: float, length: float, p_min: float, p_max: float,
     return min(max(p, p_min), p_max)
 
 
-@njit(cache=True)
-def _current(i_cmd: float, omega: float, kt: float, r: float, u: float, i_max: float) -> float:
-    """Amplifier current: the command limited to |i| ≤ i_max and |R i + k_t ω| ≤ U."""
-    low = max(-i_max, (-u - kt * omega) / r)
-    high = min(i_max, (u - kt * omega) / r)
+@njit(cache=True, inline="always")
+def _current(i_cmd: float, omega: float, kt: float, inv_r: float, u: float,
+             i_max: float) -> float:
+    """Amplifier current: the command limited to |i| ≤ i_max and |R i + k_t ω| ≤ U
+    (inv_r = 1/R)."""
+    low = max(-i_max, (-u - kt * omega) * inv_r)
+    high = min(i_max, (u - kt * omega) * inv_r)
     return min(max(i_cmd, low), high)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star: float,
          beta: float, dbeta: float):
     """Derivatives of (p, p', β_eq, β_eq') and the seven powers at one instant."""
-    (k0, length, g1, j1, kp1, kd1, kt1, r1, u1, imax1, b1, loss1,
-     n2, j2, kp2, kd2, kt2, r2, u2, imax2, b2, loss2, w_s) = drive
+    (k0, length, g1, inv_g1, inv_j1, kp1, kd1, kt1, inv_g1_kt1, r1, inv_r1, u1, imax1, b1,
+     loss1, n2, inv_n2, inv_j2, kp2, kd2, kt2, inv_n2_kt2, r2, inv_r2, u2, imax2, b2, loss2,
+     inv_w_s) = drive
     phi = q - beta
-    ratio = (length - p) / p
+    inv_p = 1.0 / p
+    ratio = (length - p) * inv_p
     zeta = k0 * ratio * ratio
-    dzeta = -2.0 * k0 * length * (length - p) / (p * p * p)
+    dzeta = -2.0 * k0 * length * ratio * inv_p * inv_p
     force_p = -0.5 * dzeta * phi * phi              # spring force on the pivot, +p
     tau_s = zeta * phi                              # spring torque (knee torque)
     # drive 1: pivot
     omega1 = g1 * v
-    i1 = _current((kp1 * (p_star - p) - kd1 * v - force_p) / (g1 * kt1), omega1,
-                  kt1, r1, u1, imax1)
-    load1 = force_p / g1
-    fric1 = loss1 * abs(load1) * math.tanh(omega1 / w_s) + b1 * omega1
-    domega1 = (kt1 * i1 - fric1 + load1) / j1
+    i1 = _current((kp1 * (p_star - p) - kd1 * v - force_p) * inv_g1_kt1, omega1,
+                  kt1, inv_r1, u1, imax1)
+    load1 = force_p * inv_g1
+    fric1 = loss1 * abs(load1) * math.tanh(omega1 * inv_w_s) + b1 * omega1
+    domega1 = (kt1 * i1 - fric1 + load1) * inv_j1
     # drive 2: equilibrium
     omega2 = n2 * w
-    i2 = _current((kp2 * (q_star - q) - kd2 * w + tau_s) / (n2 * kt2), omega2,
-                  kt2, r2, u2, imax2)
-    load2 = -tau_s / n2
-    fric2 = loss2 * abs(load2) * math.tanh(omega2 / w_s) + b2 * omega2
-    domega2 = (kt2 * i2 - fric2 + load2) / j2
+    i2 = _current((kp2 * (q_star - q) - kd2 * w + tau_s) * inv_n2_kt2, omega2,
+                  kt2, inv_r2, u2, imax2)
+    load2 = -tau_s * inv_n2
+    fric2 = loss2 * abs(load2) * math.tanh(omega2 * inv_w_s) + b2 * omega2
+    domega2 = (kt2 * i2 - fric2 + load2) * inv_j2
     powers = ((r1 * i1 + kt1 * omega1) * i1,        # electrical, motor 1
               (r2 * i2 + kt2 * omega2) * i2,        # electrical, motor 2
               r1 * i1 * i1 + fric1 * omega1,        # Joule + friction, drive 1
@@ -306,70 +329,109 @@ def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_
               -force_p * v,                         # into the spring via the pivot
               tau_s * w,                            # into the spring via β_eq
               tau_s * dbeta)                        # from the spring to the knee
-    return v, domega1 / g1, w, domega2 / n2, powers
+    return v, domega1 * inv_g1, w, domega2 * inv_n2, powers
 
 
-@njit(cache=True)
-def _advance_knee(drive: tuple, lever: tuple, state, knee: int, n: int, hs: float,
-                  zeta_cmd: float, q_star: float, beta: float, dbeta: float):
-    """Advance one knee's part of ``state`` (its vsaUT-II drives, Sec. V) over n RK4
-    sub-steps of hs with the commands held: its step energies become those of these
-    sub-steps, and are added to its cumulative energies."""
+@njit(cache=True, inline="always")
+def _rk4(h6: float, k1: float, k2: float, k3: float, k4: float) -> float:
+    """The RK4 increment h/6 (k1 + 2 k2 + 2 k3 + k4)."""
+    return h6 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+@njit(cache=True, inline="always")
+def _substep(drive: tuple, p: float, v: float, q: float, w: float, p_star: float,
+             q_star: float, b0: float, bm: float, b1: float, dbeta: float, hs: float):
+    """One RK4 sub-step of hs of one knee from (p, p', β_eq, β_eq') with the knee angle b0,
+    bm, b1 at its start, middle and end: the new (p, p', β_eq, β_eq') and the integrals of
+    the seven powers of :func:`_rhs` over it."""
+    d1 = _rhs(drive, p, v, q, w, p_star, q_star, b0, dbeta)
+    h2 = 0.5 * hs
+    d2 = _rhs(drive, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2], w + h2 * d1[3],
+              p_star, q_star, bm, dbeta)
+    d3 = _rhs(drive, p + h2 * d2[0], v + h2 * d2[1], q + h2 * d2[2], w + h2 * d2[3],
+              p_star, q_star, bm, dbeta)
+    d4 = _rhs(drive, p + hs * d3[0], v + hs * d3[1], q + hs * d3[2], w + hs * d3[3],
+              p_star, q_star, b1, dbeta)
+    h6 = hs / 6.0
+    e1, e2, e3, e4 = d1[4], d2[4], d3[4], d4[4]
+    return (p + _rk4(h6, d1[0], d2[0], d3[0], d4[0]), v + _rk4(h6, d1[1], d2[1], d3[1], d4[1]),
+            q + _rk4(h6, d1[2], d2[2], d3[2], d4[2]), w + _rk4(h6, d1[3], d2[3], d3[3], d4[3]),
+            (_rk4(h6, e1[0], e2[0], e3[0], e4[0]), _rk4(h6, e1[1], e2[1], e3[1], e4[1]),
+             _rk4(h6, e1[2], e2[2], e3[2], e4[2]), _rk4(h6, e1[3], e2[3], e3[3], e4[3]),
+             _rk4(h6, e1[4], e2[4], e3[4], e4[4]), _rk4(h6, e1[5], e2[5], e3[5], e4[5]),
+             _rk4(h6, e1[6], e2[6], e3[6], e4[6])))
+
+
+@njit(cache=True, inline="always")
+def _book_substep(lever: tuple, energies: tuple, p: float, v: float, q: float, b1: float,
+                  powers: tuple):
+    """After one sub-step of a knee: its energies (a tuple in the order of ENERGY_NAMES,
+    E_EL1 … E_KNEE = 0 … 6, E_STOP = 7) plus the sub-step's power integrals, and if the
+    pivot has left its travel, the pivot put on the stop (rigid, inelastic) with the
+    energies of that booked. Returns (energies, p, p')."""
     k0, length, p_lo, p_hi, m1 = lever
-    p_star = _pivot_set_point(k0, length, p_lo, p_hi, zeta_cmd)
-    p = float(state[STATE_PIVOT + knee])
-    v = float(state[STATE_PIVOT_RATE + knee])
-    q = float(state[STATE_BETA_EQ + knee])
-    w = float(state[STATE_BETA_EQ_RATE + knee])
-    acc = [0.0] * N_ENERGIES
-    for k in range(n):
-        b0 = beta + dbeta * (k * hs)
-        bm = beta + dbeta * ((k + 0.5) * hs)
-        b1 = beta + dbeta * ((k + 1) * hs)
-        d1 = _rhs(drive, p, v, q, w, p_star, q_star, b0, dbeta)
-        h2 = 0.5 * hs
-        d2 = _rhs(drive, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2], w + h2 * d1[3],
-                  p_star, q_star, bm, dbeta)
-        d3 = _rhs(drive, p + h2 * d2[0], v + h2 * d2[1], q + h2 * d2[2], w + h2 * d2[3],
-                  p_star, q_star, bm, dbeta)
-        d4 = _rhs(drive, p + hs * d3[0], v + hs * d3[1], q + hs * d3[2], w + hs * d3[3],
-                  p_star, q_star, b1, dbeta)
-        h6 = hs / 6.0
-        p += h6 * (d1[0] + 2.0 * d2[0] + 2.0 * d3[0] + d4[0])
-        v += h6 * (d1[1] + 2.0 * d2[1] + 2.0 * d3[1] + d4[1])
-        q += h6 * (d1[2] + 2.0 * d2[2] + 2.0 * d3[2] + d4[2])
-        w += h6 * (d1[3] + 2.0 * d2[3] + 2.0 * d3[3] + d4[3])
-        for j in range(N_POWERS):
-            acc[j] += h6 * (d1[4][j] + 2.0 * d2[4][j] + 2.0 * d3[4][j] + d4[4][j])
-        if p < p_lo or p > p_hi:  # rigid inelastic hard stop of the pivot travel
-            p_stop = p_lo if p < p_lo else p_hi
-            phi = q - b1
-            r_old, r_new = (length - p) / p, (length - p_stop) / p_stop
-            delta_spring = 0.5 * k0 * (r_new * r_new - r_old * r_old) * phi * phi
-            acc[E_STOP] += 0.5 * m1 * v * v - delta_spring
-            acc[E_PORT1] += delta_spring
-            p, v = p_stop, 0.0
-    state[STATE_PIVOT + knee] = p
-    state[STATE_PIVOT_RATE + knee] = v
-    state[STATE_BETA_EQ + knee] = q
-    state[STATE_BETA_EQ_RATE + knee] = w
-    for j in range(N_ENERGIES):
-        state[STATE_STEP_ENERGIES + N_ENERGIES * knee + j] = acc[j]
-        state[STATE_ENERGIES + N_ENERGIES * knee + j] += acc[j]
+    port1 = energies[E_PORT1] + powers[E_PORT1]
+    stop = energies[E_STOP]
+    if p < p_lo or p > p_hi:  # rigid inelastic hard stop of the pivot travel
+        p_stop = p_lo if p < p_lo else p_hi
+        phi = q - b1
+        r_old, r_new = (length - p) / p, (length - p_stop) / p_stop
+        delta_spring = 0.5 * k0 * (r_new * r_new - r_old * r_old) * phi * phi
+        stop += 0.5 * m1 * v * v - delta_spring
+        port1 += delta_spring
+        p, v = p_stop, 0.0
+    return ((energies[0] + powers[0], energies[1] + powers[1], energies[2] + powers[2],
+             energies[3] + powers[3], port1, energies[5] + powers[5],
+             energies[6] + powers[6], stop), p, v)
 
 
 @njit(cache=True)
-def _advance_knees(drive: tuple, lever: tuple, state, h: float, n: int,
+def _advance_knees(constants, state, h: float, n: int,
                    zeta_cmd_left: float, zeta_cmd_right: float,
                    beta_eq_cmd_left: float, beta_eq_cmd_right: float,
                    beta_left: float, beta_right: float, dbeta_left: float, dbeta_right: float):
-    """Advance both knees over one communication step h split into n equal sub-steps
-    (``drive``: :func:`_drive_constants`, ``lever``: :func:`_lever_constants`)."""
+    """Advance both knees' part of ``state`` (their vsaUT-II drives, Sec. V) over one
+    communication step h, n RK4 sub-steps of h/n with the commands held (``constants``:
+    :func:`_kernel_constants`): the step energies become those of these sub-steps and are
+    added to the cumulative ones. The two knees are independent; they advance in the same
+    loop so that the processor overlaps their arithmetic. Everything in the loop is a float
+    or a tuple of floats (no array, no list: the same fast code in plain Python)."""
+    drive = _drive_tuple(constants)
+    k0, length = drive[0], drive[1]
+    p_lo, p_hi = float(constants[C_P_MIN]), float(constants[C_P_MAX])
+    lever = (k0, length, p_lo, p_hi, float(constants[C_PIVOT_MASS]))
     hs = h / n
-    _advance_knee(drive, lever, state, 0, n, hs, zeta_cmd_left, beta_eq_cmd_left, beta_left,
-                  dbeta_left)
-    _advance_knee(drive, lever, state, 1, n, hs, zeta_cmd_right, beta_eq_cmd_right, beta_right,
-                  dbeta_right)
+    p_star_l = _pivot_set_point(k0, length, p_lo, p_hi, zeta_cmd_left)
+    p_star_r = _pivot_set_point(k0, length, p_lo, p_hi, zeta_cmd_right)
+    p_l, p_r = float(state[STATE_PIVOT]), float(state[STATE_PIVOT + 1])
+    v_l, v_r = float(state[STATE_PIVOT_RATE]), float(state[STATE_PIVOT_RATE + 1])
+    q_l, q_r = float(state[STATE_BETA_EQ]), float(state[STATE_BETA_EQ + 1])
+    w_l, w_r = float(state[STATE_BETA_EQ_RATE]), float(state[STATE_BETA_EQ_RATE + 1])
+    energies_l = energies_r = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    for k in range(n):
+        # the knee angle over the sub-step: β(t_k) + β'(t_k) s at its start, middle and end
+        s0, sm, s1 = k * hs, (k + 0.5) * hs, (k + 1) * hs
+        b0_l, bm_l, b1_l = (beta_left + dbeta_left * s0, beta_left + dbeta_left * sm,
+                            beta_left + dbeta_left * s1)
+        b0_r, bm_r, b1_r = (beta_right + dbeta_right * s0, beta_right + dbeta_right * sm,
+                            beta_right + dbeta_right * s1)
+        p_l, v_l, q_l, w_l, powers_l = _substep(drive, p_l, v_l, q_l, w_l, p_star_l,
+                                                beta_eq_cmd_left, b0_l, bm_l, b1_l,
+                                                dbeta_left, hs)
+        p_r, v_r, q_r, w_r, powers_r = _substep(drive, p_r, v_r, q_r, w_r, p_star_r,
+                                                beta_eq_cmd_right, b0_r, bm_r, b1_r,
+                                                dbeta_right, hs)
+        energies_l, p_l, v_l = _book_substep(lever, energies_l, p_l, v_l, q_l, b1_l, powers_l)
+        energies_r, p_r, v_r = _book_substep(lever, energies_r, p_r, v_r, q_r, b1_r, powers_r)
+    state[STATE_PIVOT], state[STATE_PIVOT + 1] = p_l, p_r
+    state[STATE_PIVOT_RATE], state[STATE_PIVOT_RATE + 1] = v_l, v_r
+    state[STATE_BETA_EQ], state[STATE_BETA_EQ + 1] = q_l, q_r
+    state[STATE_BETA_EQ_RATE], state[STATE_BETA_EQ_RATE + 1] = w_l, w_r
+    for j in range(N_ENERGIES):
+        state[STATE_STEP_ENERGIES + j] = energies_l[j]
+        state[STATE_STEP_ENERGIES + N_ENERGIES + j] = energies_r[j]
+        state[STATE_ENERGIES + j] += energies_l[j]
+        state[STATE_ENERGIES + N_ENERGIES + j] += energies_r[j]
     state[STATE_TIME] += h
 
 
@@ -401,15 +463,14 @@ class VsaKneeActuator:
 
     def __init__(self, params: VsaParams, zeta_cmd, beta_eq_cmd):
         self.params = params
-        self._drive = _drive_constants(params)
-        self._lever = _lever_constants(params)
+        self._constants = _kernel_constants(params)
         self._state = np.zeros(STATE_SIZE)
         self.p = pivot_for_stiffness(params, np.broadcast_to(zeta_cmd, (2,)))
         self.beta_eq = np.broadcast_to(np.asarray(beta_eq_cmd, dtype=float), (2,))
 
     def __deepcopy__(self, memo):
         new = object.__new__(VsaKneeActuator)
-        new.params, new._drive, new._lever = self.params, self._drive, self._lever
+        new.params, new._constants = self.params, self._constants
         new._state = self._state.copy()
         memo[id(self)] = new
         return new
@@ -441,6 +502,16 @@ class VsaKneeActuator:
         """Actual output stiffness ζ(p) of each knee (N m/rad)."""
         return lever_stiffness(self.params, self.p)
 
+    def knee_values(self) -> tuple[float, float, float, float, float, float]:
+        """(ζ_left, ζ_right, β_eq,left, β_eq,right, p_left, p_right) as floats: :attr:`zeta`,
+        :attr:`beta_eq` and :attr:`p` at once, without arrays (the same numbers)."""
+        p_left, p_right = self._state[STATE_PIVOT:STATE_PIVOT + 2].tolist()
+        beta_eq_left, beta_eq_right = self._state[STATE_BETA_EQ:STATE_BETA_EQ + 2].tolist()
+        k0, length = self.params.K0, self.params.lever_length
+        ratio_left, ratio_right = (length - p_left) / p_left, (length - p_right) / p_right
+        return (k0 * ratio_left * ratio_left, k0 * ratio_right * ratio_right, beta_eq_left,
+                beta_eq_right, p_left, p_right)
+
     def outputs(self, zeta_cmd=None, beta_eq_cmd=None) -> tuple[np.ndarray, np.ndarray]:
         """Actual stiffness and equilibrium angle now (the state: no feedthrough of the
         commands, which are accepted for the interface of ``IdealKneeActuator.outputs``)."""
@@ -469,9 +540,17 @@ class VsaKneeActuator:
         """Advance over [t, t + h] with the commands held; ``beta``/``dbeta`` are the knee
         angles and rates at t (the knee angle is extrapolated linearly over the step).
         Each argument is a (left, right) pair or one value for both knees."""
+        self.step_knees(float(h), *knee_pair(zeta_cmd), *knee_pair(beta_eq_cmd),
+                        *knee_pair(beta), *knee_pair(dbeta))
+
+    def step_knees(self, h: float, zeta_cmd_left: float, zeta_cmd_right: float,
+                   beta_eq_cmd_left: float, beta_eq_cmd_right: float, beta_left: float,
+                   beta_right: float, dbeta_left: float, dbeta_right: float) -> None:
+        """:meth:`step` with every argument a float, per knee (no conversion: the caller's
+        floats go to the compiled kernel as they are)."""
         if not h > 0.0:
             raise ValueError(f"step size must be > 0 s, got {h!r}")
-        h = float(h)
         n = max(1, math.ceil(h / self.params.substep - 1e-9))
-        _advance_knees(self._drive, self._lever, self._state, h, n, *knee_pair(zeta_cmd),
-                       *knee_pair(beta_eq_cmd), *knee_pair(beta), *knee_pair(dbeta))
+        _advance_knees(self._constants, self._state, h, n, zeta_cmd_left, zeta_cmd_right,
+                       beta_eq_cmd_left, beta_eq_cmd_right, beta_left, beta_right, dbeta_left,
+                       dbeta_right)

@@ -229,6 +229,23 @@ def test_snapshot_restore_bit_identical():
     assert np.array_equal(sim.output_array(), twin.output_array(), equal_nan=True)
 
 
+def test_workspace_holds_nothing_between_calls():
+    """The simulator's preallocated scratch array (integrator stages, right-hand-side
+    workspace, also used for the outputs) is overwritten before it is read: filled with NaN
+    before every call, the walking-like run is bit-identical."""
+    p = BipedParams()
+    clean, spoiled = BipedSimulator(p, walking_start(p)), BipedSimulator(p, walking_start(p))
+    for k in range(300):
+        for sim in (clean, spoiled):
+            spoiled._work[:] = math.nan
+            swing_right(sim)
+            spoiled._work[:] = math.nan
+            sim.advance((k + 1) * 1e-3)
+        assert np.array_equal(spoiled.snapshot(), clean.snapshot(), equal_nan=True), k
+    assert np.array_equal(spoiled.output_array(), clean.output_array(), equal_nan=True)
+    assert copy.deepcopy(clean)._work is not clean._work
+
+
 def test_motor_limits():
     m = DcMotorParams()
     tau, i, v, pel = m.output(5.0, 0.0)
@@ -340,7 +357,7 @@ def test_integrator_converges_and_matches_scipy_dop853():
             errors.append(np.max(np.abs(compiled - ref)))
             if rtol == 1e-8:
                 scipy = run(rtol=rtol, atol=atol, method="scipy-DOP853")
-                assert np.max(np.abs(compiled - scipy)) < 2e-8        # measured 0.8e-9, 5.8e-9
+                assert np.max(np.abs(compiled - scipy)) < 2e-8        # measured 3.9e-9, 8.9e-9
                 assert errors[-1] <= 1.1 * np.max(np.abs(scipy - ref))
         assert errors[0] > errors[1] > errors[2] and errors[2] < 1e-9, errors
 

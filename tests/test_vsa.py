@@ -149,6 +149,23 @@ def test_result_does_not_depend_on_the_communication_step(substeps_per_step):
     np.testing.assert_allclose(coarse.energies, fine.energies, rtol=1e-6, atol=1e-6)
 
 
+def test_float_interface_is_step_and_the_state_attributes_to_the_bit():
+    """step_knees (eight floats, what the KneeActuator component has) is step on (left,
+    right) pairs; knee_values is (zeta, beta_eq, p) as floats."""
+    pairs, floats = model(), model()
+    for k in range(120):
+        zeta_cmd, beta_eq_cmd = _commands(k)
+        beta, dbeta = [BETA0 - 0.05 * math.sin(0.01 * k), BETA0 + 0.02], [0.8, -0.3]
+        pairs.step(1e-3, zeta_cmd, beta_eq_cmd, beta, dbeta)
+        floats.step_knees(1e-3, *zeta_cmd, *beta_eq_cmd, *beta, *dbeta)
+        np.testing.assert_array_equal(floats.snapshot(), pairs.snapshot())
+        values = floats.knee_values()
+        assert all(type(v) is float for v in values)
+        assert values == (*pairs.zeta.tolist(), *pairs.beta_eq.tolist(), *pairs.p.tolist())
+    with pytest.raises(ValueError, match="step size"):
+        floats.step_knees(0.0, *zeta_cmd, *beta_eq_cmd, *beta, *dbeta)
+
+
 def _assert_energy_balance(actuator, before, beta, rtol):
     e = actuator.energies
     supplied = e[:, E_EL1] + e[:, E_EL2]
