@@ -197,3 +197,26 @@ def test_math_isfinite_guard_names_the_input():
     plant.set([plant.index["zeta_left"]], [math.nan])
     with pytest.raises(ComponentError, match="input zeta_left = nan is not finite"):
         plant.do_step(0.0, 1e-3)
+
+
+def test_two_processes_share_one_build_of_the_cache(tmp_path):
+    """Concurrent runs in one cache: one builds under the lock, the other waits and reuses
+    it; neither sees a partial FMU."""
+    import subprocess
+    import sys
+    import zipfile
+    script = ("from fmus.build import cached_fmus; "
+              "print(cached_fmus(['KneeActuator', 'SslipPlant']))")
+    env = {**__import__("os").environ, "VSKWALK_CACHE": str(tmp_path)}
+    runs = [subprocess.Popen([sys.executable, "-c", script], env=env, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    outputs = [run.communicate(timeout=300) for run in runs]
+    assert all(run.returncode == 0 for run in runs), [err[-500:] for _, err in outputs]
+    folders = {out.strip() for out, _ in outputs}
+    assert len(folders) == 1
+    folder = tmp_path / "built" / next(iter(folders)).rsplit("/", 1)[-1]
+    for name in ("KneeActuator", "SslipPlant"):
+        with zipfile.ZipFile(folder / f"{name}.fmu") as archive:
+            assert archive.testzip() is None and "modelDescription.xml" in archive.namelist()
+    assert sorted(p.name for p in folder.iterdir()) == [".lock", "KneeActuator.fmu",
+                                                        "SslipPlant.fmu"]
