@@ -28,6 +28,9 @@ from .stiffness_law import LawParams
 # References of the default gaits, fitted when the FMU is built (fmus/build.py); other gaits
 # are found and fitted at initialisation (once per process).
 REFERENCE_STORE = Path(references.__file__).resolve().parent / "references.json"
+# The biped's default gait reference: what `vskwalk biped-passive` writes with its defaults
+# (the passive walk's first full step; tests/test_biped_walk.py checks they are equal).
+DEFAULT_BIPED_REFERENCE = Path(__file__).resolve().parent / "biped_default_reference.json"
 _FITTED: dict[str, references.FourierReference] = {}
 
 
@@ -242,8 +245,9 @@ class BipedControllerComponent(SampledController):
         boolean("stiffness_control", PARAMETER,
                 "false: constant knee stiffness zeta0 (biped-passive)", True),
         integer("hip_in_ds", PARAMETER, "hip in double support: 0 free (no torque), 1 hold", 1),
-        string("reference", PARAMETER, "gait reference: JSON of a FourierReference; empty: none "
-               "(needs stiffness_control false)", ""),
+        string("reference", PARAMETER, "gait reference of the stiffness law: JSON of a "
+               "FourierReference; empty: the one vskwalk biped-passive writes with its "
+               "defaults (shipped)", ""),
         *(boolean(name, INPUT, f"foot sensor {name}", name == "contact_left")
           if name.startswith("contact_") else
           real(name, INPUT, _biped_input_unit(name), f"plant output {name}", 0.0)
@@ -291,12 +295,11 @@ class BipedControllerComponent(SampledController):
                                   hip_in_ds=HIP_DS_MODES[self["hip_in_ds"]])
 
     def _reference(self):
-        if not self["reference"]:
-            if self["stiffness_control"]:
-                raise ComponentError("parameter reference is empty: the stiffness law needs a "
-                                     "gait reference (JSON of a FourierReference)")
+        if not self["stiffness_control"]:
             return None
-        return reference_from_record(json.loads(self["reference"]))
+        record = (json.loads(self["reference"]) if self["reference"] else
+                  json.loads(DEFAULT_BIPED_REFERENCE.read_text()))
+        return reference_from_record(record)
 
 
 _BIPED_COMMAND_SLOTS = tuple(BipedControllerComponent.index[n] for n, *_ in BIPED_COMMANDS)

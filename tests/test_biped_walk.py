@@ -217,3 +217,27 @@ def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference, 
     assert params["mode"] == 1 and params["vsa_pivot_bandwidth"] == bw.VSA_WALK["pivot_bandwidth"]
     assert reference_record(reference[0]) == _json.loads(
         system.component("controller").parameters["reference"])
+
+
+def test_the_shipped_default_reference_is_what_biped_passive_writes(passive):
+    """BipedController's default gait reference (parameter ``reference`` empty) is the
+    reference of the passive walk with its defaults: regenerate it with
+    ``python -c "from orchestration import biped_walk as bw; print(bw.reference_json(
+    bw.passive_reference(bw.run_passive())[0]))"`` when the biped changes."""
+    from controller.components import DEFAULT_BIPED_REFERENCE
+    reference, _ = passive_reference(passive)
+    assert json.loads(bw.reference_json(reference)) == json.loads(
+        DEFAULT_BIPED_REFERENCE.read_text())
+
+
+def test_biped_controller_fmu_runs_alone_from_its_defaults(fmu_dir, unzipped):
+    from tests.fmu_host import Instance
+    controller = Instance(fmu_dir / "BipedController.fmu", unzipped["BipedController"])
+    try:
+        controller.initialize()
+        for k in range(50):
+            controller.fmu.doStep(k * 1e-3, 1e-3)
+        commands = controller.get_reals(["zeta_cmd_left", "zeta_cmd_right", "hip_torque_cmd"])
+    finally:
+        controller.close()
+    assert all(math.isfinite(c) for c in commands)
