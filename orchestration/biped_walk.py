@@ -26,7 +26,7 @@ from plant.codes import LEGS
 from plant.components import biped_parameters_for
 
 from .biped_analysis import extract_step, footfalls, summarize
-from .master import run
+from .master import CosimInterrupted, run
 from .plots import plot_biped_figures
 from .results import CosimResult, write_outputs
 from .system import EventSpec, system_from_dict
@@ -200,17 +200,22 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     out = Path(out_dir)
 
     def run_one(control, ref, t_end):
-        """(result, the system run)"""
+        """(result, the system run); an interrupted run's partial result"""
         vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
         system = biped_system(control, ref, t_end, vsa=vsa)
-        return run(system, fmu_dir, stop_time=t_end, locate_events=locate_events,
-                   backend="local" if fmu_dir is None else "fmi"), system
+        try:
+            return run(system, fmu_dir, stop_time=t_end, locate_events=locate_events,
+                       backend="local" if fmu_dir is None else "fmi"), system
+        except CosimInterrupted as interrupted:
+            return interrupted.result, system
 
     passive_stop = (stop_time or PASSIVE_STOP) if kind == "biped-passive" else PASSIVE_STOP
     passive, system = run_one(PASSIVE_CONTROL, None, passive_stop) if (
         kind == "biped-passive" or reference is None) else (None, None)
     report = None
-    if passive is not None:
+    if passive is not None and passive.stop_reason == "interrupted":
+        kind = "biped-passive"   # no reference to walk with: report the passive part
+    elif passive is not None:
         ff = footfalls(passive.data)
         walked = len(ff) - 1
         if not 0 <= reference_step < walked:
@@ -221,10 +226,11 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
         result, summary = passive, summarize(passive)
         summary["reference_fit"] = report
         write_outputs(result, out)
-        (out / "reference.json").write_text(reference_json(reference))
-        plot_biped_figures(passive, out, "fig11", "Fig. 11 analogue: constant knee stiffness "
-                           "(dashed: VLO, shaded: reference step)",
-                           (ff[reference_step][0], ff[reference_step + 1][0]))
+        if report is not None:
+            (out / "reference.json").write_text(reference_json(reference))
+            plot_biped_figures(passive, out, "fig11", "Fig. 11 analogue: constant knee "
+                               "stiffness (dashed: VLO, shaded: reference step)",
+                               (ff[reference_step][0], ff[reference_step + 1][0]))
     else:
         result, system = run_one(dataclasses.replace(WALK_CONTROL, eps=eps), reference,
                              stop_time or WALK_STOP)

@@ -153,6 +153,28 @@ def resolve_system(name_or_path: str) -> Path:
     raise ValueError(f"system {name_or_path!r} is neither a file nor a shipped system {names}")
 
 
+def exit_code(stop_reason: str) -> int:
+    """0 completed, 130 interrupted (Ctrl-C), 3 ended early (fell, failed)."""
+    return {"stop_time": 0, "interrupted": 130}.get(stop_reason, 3)
+
+
+def check_positive_flag(name: str, value) -> None:
+    """A finite, positive flag value (None: not given)."""
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"--{name.replace('_', '-')} must be a finite number > 0, "
+                             f"got {value}")
+
+
+def read_reference(path: Path):
+    """A FourierReference from a reference.json (``vskwalk biped-passive`` writes one)."""
+    from controller.references import reference_from_record
+    try:
+        return reference_from_record(json.loads(path.read_text()))
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise ParameterError(f"--reference {path}: not a readable reference.json "
+                             f"({type(error).__name__}: {error})") from None
+
+
 def fmus_for(fmu_dir: Path | None) -> Path:
     """The given FMU folder, or the cached build of the current sources (built only when
     they changed, fmus.build.cached_fmus)."""
@@ -182,9 +204,7 @@ def cmd_cosim(args):
 
     system = load_system(resolve_system(args.system))
     for name in ("stop_time", "step", "event_tol"):
-        value = getattr(args, name)
-        if value is not None and not value > 0:
-            raise ParameterError(f"--{name.replace('_', '-')} must be > 0, got {value}")
+        check_positive_flag(name, getattr(args, name))
     try:
         result = run(system, fmus_for(args.fmu_dir), stop_time=args.stop_time, step=args.step,
                      event_tol=args.event_tol, locate_events=not args.no_events)
@@ -195,7 +215,7 @@ def cmd_cosim(args):
         from orchestration.plots import plot_hip
         plot_hip(result.data, args.output / "hip.png", title=system.name)
     print(report_stop(result, args.output))
-    return {"stop_time": 0, "terminated": 3, "interrupted": 130}.get(result.stop_reason, 1)
+    return exit_code(result.stop_reason)
 
 
 def report_stop(result, out_dir) -> str:
@@ -242,22 +262,26 @@ def add_gait_switch_args(p: argparse.ArgumentParser):
 @command("gait-switch", "the paper's experiment (Sec. IV, Figs. 4-6): slow -> fast -> slow gait")
 def cmd_gait_switch(args):
     from orchestration import gait_switch as gs
+    from orchestration.master import CosimInterrupted
     from orchestration.results import write_outputs
 
-    if not args.stop_time > 0 or not args.step > 0:
-        raise ParameterError(f"--stop-time and --step must be > 0, got {args.stop_time}, {args.step}")
+    check_positive_flag("stop_time", args.stop_time)
+    check_positive_flag("step", args.step)
     if args.blend_steps < 1:
         raise ParameterError(f"--blend-steps must be >= 1, got {args.blend_steps}")
     scenario = gs.Scenario(tuple(args.switch_x), args.stop_time, args.step, args.switch_method,
                            args.blend_steps, args.blend_curve)
-    result = (gs.run_monolithic(scenario) if args.monolithic
-              else gs.run_cosim(scenario, fmus_for(args.fmu_dir)))
+    try:
+        result = (gs.run_monolithic(scenario) if args.monolithic
+                  else gs.run_cosim(scenario, fmus_for(args.fmu_dir)))
+    except CosimInterrupted as interrupted:
+        result = interrupted.result
     write_outputs(result, args.output)
     gs.plot_figures(result, args.output, scenario.switch_x)
     summary = gs.summarize(result, scenario)
     print(json.dumps(summary, indent=2) if args.json else
           gs.format_summary(summary) + f"\nwrote {args.output}/results.csv, events.csv, fig4-6")
-    return 0 if result.stop_reason == "stop_time" else 3
+    return exit_code(result.stop_reason)
 
 
 # --- vskwalk biped-passive / biped-walk --------------------------------------------------------
@@ -282,14 +306,11 @@ def add_biped_args(p: argparse.ArgumentParser):
 
 
 def _biped(kind, args):
-    from controller.references import reference_from_record
     from orchestration import biped_walk as bw
     from orchestration.biped_analysis import format_summary
 
-    if args.stop_time is not None and not args.stop_time > 0:
-        raise ParameterError(f"--stop-time must be > 0, got {args.stop_time}")
-    reference = (reference_from_record(json.loads(args.reference.read_text()))
-                 if args.reference else None)
+    check_positive_flag("stop_time", args.stop_time)
+    reference = read_reference(args.reference) if args.reference else None
     fmu_dir = None if args.monolithic else fmus_for(args.fmu_dir)
     out = args.output or Path("out") / kind
     eps = bw.WALK_CONTROL.eps if args.eps is None else args.eps
@@ -300,7 +321,7 @@ def _biped(kind, args):
                             eps, step, args.actuator)
     print(json.dumps(summary, indent=1, default=float) if args.json else
           format_summary(kind, summary) + f"\nwrote {out}/")
-    return 0 if summary["stop_reason"] == "stop_time" else 3
+    return exit_code(summary["stop_reason"])
 
 
 @command("biped-passive", "Fig. 11: the biped with constant knee stiffness slows to a stop")

@@ -11,7 +11,10 @@ fmpy (``backend="fmi"``, the default) or the same components in-process
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
 
 from .events import Bracket, Watch
 from .fmi import FmiBackend
@@ -97,6 +100,10 @@ class _Master:
         self.system, self.backend = system, backend
         self.descriptions = backend.descriptions(system)
         self.stop_time, self.step, self.event_tol = float(stop_time), float(step), event_tol
+        for name, value in (("stop_time", self.stop_time), ("step", self.step),
+                            ("event_tol", float(event_tol))):
+            if not (math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a finite number > 0 s, got {value!r}")
         self.locate_events = locate_events
         self.overrides = input_overrides
         _check_overrides(input_overrides, system,
@@ -117,6 +124,11 @@ class _Master:
 
     # .. run and stop ..
     def execute(self) -> CosimResult:
+        with _interrupt_between_steps() as requested:
+            self._interrupt_requested = requested
+            return self._execute()
+
+    def _execute(self) -> CosimResult:
         try:
             self._start()
             self._simulate()
@@ -263,6 +275,8 @@ class _Master:
             while time < grid_time:
                 time = self._advance_to(time, grid_time)
                 self._record(time)
+            if self._interrupt_requested:
+                raise KeyboardInterrupt
 
     def _record(self, time: float) -> None:
         self.rows.append(self._select(time))
@@ -377,6 +391,23 @@ class _Master:
                     instance.free_state(state)
                 except Exception:  # best-effort cleanup must never raise
                     pass
+
+
+@contextlib.contextmanager
+def _interrupt_between_steps():
+    """Ctrl-C (SIGINT) during a run sets a flag the master checks at every grid point, so
+    the interrupt never lands inside an instance's call (pythonfmu would turn it into
+    fmi2Fatal); the run then ends as interrupted with everything recorded. Outside the main
+    thread the default handling stays."""
+    requested = []
+    if threading.current_thread() is not threading.main_thread():
+        yield requested
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: requested.append(signum))
+    try:
+        yield requested
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _row_picker(instances, positions):

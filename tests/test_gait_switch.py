@@ -146,3 +146,14 @@ def test_events_are_located_in_few_iterations(cosim):
     file) and the controller's switching surface is smooth: no bisection marathons."""
     iterations = [e.iterations for e in cosim.events]
     assert np.median(iterations) <= 8 and max(iterations) <= 20
+
+
+@pytest.mark.parametrize("argv, named", [
+    (["gait-switch", "--stop-time", "inf"], "--stop-time"),
+    (["gait-switch", "--step", "nan"], "--step"),
+    (["biped-walk", "--reference", "/nonexistent/reference.json"], "--reference"),
+])
+def test_cli_refuses_bad_flags_naming_them(argv, named, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert named in err and "Traceback" not in err

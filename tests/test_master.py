@@ -224,6 +224,31 @@ def test_keyboard_interrupt_keeps_the_partial_result(fmu_dir, monkeypatch):
     assert len(caught.value.result.data) > 10
 
 
+def test_ctrl_c_stops_between_steps_not_inside_an_fmu(fmu_dir, monkeypatch):
+    """A SIGINT arriving while an FMU steps is held until the communication point: the FMU
+    is not torn down with fmi2Fatal, the run ends as interrupted and keeps its rows."""
+    import os
+    import signal
+    calls = {"n": 0}
+    original = FmiInstance.step
+
+    def step_and_signal(self, time, step_size):
+        calls["n"] += 1
+        if calls["n"] == 30:
+            os.kill(os.getpid(), signal.SIGINT)
+        original(self, time, step_size)
+
+    monkeypatch.setattr(FmiInstance, "step", step_and_signal)
+    handler = signal.getsignal(signal.SIGINT)
+    with pytest.raises(CosimInterrupted) as caught:
+        run(ball_system(fmu_dir))
+    result = caught.value.result
+    assert result.stop_reason == "interrupted" and result.failure_log == []
+    assert len(result.data) >= 30 and all(not line.startswith("[FATAL]")
+                                          for lines in result.logs.values() for line in lines)
+    assert signal.getsignal(signal.SIGINT) is handler
+
+
 # --- recording, overrides, files ------------------------------------------------------
 
 def test_record_restricts_the_columns(fmu_dir):
