@@ -31,7 +31,7 @@ import copy
 import math
 from operator import itemgetter
 from dataclasses import dataclass
-from typing import Any, Iterable, Optional, Sequence
+from typing import Any, Optional, Sequence
 
 REAL, INTEGER, BOOLEAN, STRING = "Real", "Integer", "Boolean", "String"
 PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
@@ -154,12 +154,6 @@ class Component:
 
     def __setitem__(self, name: str, value) -> None:
         self.values[self.index[name]] = value
-
-    def publish(self, names: Sequence[str], values: Iterable) -> None:
-        """Write output values by name (``names`` and ``values`` in the same order)."""
-        store, index = self.values, self.index
-        for name, value in zip(names, values):
-            store[index[name]] = value
 
     # ------------------------------------------------------------------ protocol
     def set_logger(self, logger) -> None:

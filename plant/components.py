@@ -21,7 +21,7 @@ from .component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Compon
 from .contact import ContactParams
 from .dc_motor import DcMotorParams
 from .codes import LEGS, PHASE_FALLEN
-from .ideal_actuator import IdealActuatorParams, IdealKneeActuator
+from .ideal_actuator import IdealActuatorParams, IdealKneeActuator, clip_stiffness
 from .params import PAPER_SSLIP, SLOW_GAIT_START, SslipParams, check_alpha0, check_positive
 from .sslip import SslipSimulator
 from .sslip_kernel import OUTPUT_NAMES
@@ -344,7 +344,7 @@ class KneeActuatorComponent(Component):
 
     def _clipped(self, zeta_cmd) -> tuple[float, float]:
         low, high = self["zeta_min"], self["zeta_max"]
-        return tuple(min(max(z, low), high) for z in zeta_cmd)
+        return tuple(clip_stiffness(z, low, high) for z in zeta_cmd)
 
     def _params(self) -> IdealActuatorParams:
         return IdealActuatorParams(zeta0=self["zeta0"], zeta_min=self["zeta_min"],

@@ -66,6 +66,12 @@ def _require(condition: bool, name: str, value: float, valid_range: str):
                              f"{valid_range}")
 
 
+def clip_stiffness(zeta_cmd: float, zeta_min: float, zeta_max: float) -> float:
+    """The stiffness one knee's actuator realises (Sec. III): ζ_cmd clipped to
+    [zeta_min, zeta_max]; the float form of :func:`clipped_stiffness`."""
+    return min(max(zeta_cmd, zeta_min), zeta_max)
+
+
 def clipped_stiffness(zeta_cmd, zeta_min: float, zeta_max: float) -> np.ndarray:
     """The stiffness the actuator can realise: ζ_cmd clipped to [zeta_min, zeta_max]."""
     return np.clip(np.asarray(zeta_cmd, dtype=float), zeta_min, zeta_max)
@@ -194,7 +200,7 @@ def _knee_step(params: IdealActuatorParams, h: float, zeta_cmd: float, beta_eq_t
     """One knee over one step: its stiffness and equilibrium angle at the end (a jump to the
     targets if ``tau = 0``, else the exact first-order lag) and the energy put into its
     spring."""
-    zeta_target = min(max(zeta_cmd, params.zeta_min), params.zeta_max)
+    zeta_target = clip_stiffness(zeta_cmd, params.zeta_min, params.zeta_max)
     if params.tau == 0.0:
         return zeta_target, beta_eq_target, _jump_energy(zeta_old, beta_eq_old, zeta_target,
                                                          beta_eq_target, beta)
