@@ -160,6 +160,10 @@ class FmiInstance:
         self._raw = {name: functions[name] for name in (
             "fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
             *(f for _, g, s in CTYPES.values() for f in (g, s)))}
+        self._do_step = self._raw["fmi2DoStep"]
+        self._get_fmu_state = self._raw["fmi2GetFMUstate"]
+        self._set_fmu_state = self._raw["fmi2SetFMUstate"]
+        self._free_fmu_state = self._raw["fmi2FreeFMUstate"]
 
     # .. set-up ..
     def output_table(self) -> list[tuple[str, str]]:
@@ -246,29 +250,40 @@ class FmiInstance:
 
     def _read(self, readers, values: list) -> list:
         for function, name, vrs, count, buffer, slots in readers:
-            self._status(name, function(self.handle, vrs, count, buffer))
-            store(values, slots, buffer[:])
+            status = function(self.handle, vrs, count, buffer)
+            if status > 1:
+                self._status(name, status)
+            if slots.__class__ is slice:
+                values[slots] = buffer
+            else:
+                store(values, slots, buffer)
         return values
 
-    def pull_inputs(self, new_point: bool = True) -> None:
+    def pull_inputs(self, new_point: bool = True) -> bool:
         """Set the connected inputs whose sources' last read outputs differ from the values
-        set last time; at a ``new_point`` at least one group (a sampled-data FMU samples at
-        each point, whether or not its inputs changed)."""
-        unset = new_point
+        set last time; at a ``new_point`` a sampled-data FMU (``holds_outputs``) gets at
+        least one group (it samples at each point, whether or not its inputs changed).
+        True if anything was set."""
+        unset = new_point and self.holds_outputs
+        changed = False
         for k, (function, name, vrs, count, buffer, sources) in enumerate(self._input_groups):
             values = [source.values[index] for source, index in sources]
             if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
                 buffer[:] = values
-                self._status(name, function(self.handle, vrs, count, buffer))
+                status = function(self.handle, vrs, count, buffer)
+                if status > 1:
+                    self._status(name, status)
                 self._pulled[k] = values
-                unset = False
+                unset, changed = False, True
+        return changed
 
     def step(self, time: float, step_size: float) -> None:
         """fmi2DoStep; fmi2Discard with Terminated becomes :class:`Terminated`."""
-        status = self._raw["fmi2DoStep"](self.handle, time, step_size, self._no_set_prior)
+        status = self._do_step(self.handle, time, step_size, self._no_set_prior)
         if status == fmi2Discard and self._terminated():
             raise Terminated(f"{self.name} terminated the simulation")
-        self._status("fmi2DoStep", status)
+        if status > 1:
+            self._status("fmi2DoStep", status)
 
     def _terminated(self) -> bool:
         try:
@@ -279,17 +294,21 @@ class FmiInstance:
     # .. FMU states ..
     def get_state(self):
         state = fmi2FMUstate()
-        self._status("fmi2GetFMUstate", self._raw["fmi2GetFMUstate"](self.handle, byref(state)))
+        status = self._get_fmu_state(self.handle, byref(state))
+        if status > 1:
+            self._status("fmi2GetFMUstate", status)
         return state, self.values, list(self._pulled)
 
     def set_state(self, snapshot) -> None:
         state, self.values, pulled = snapshot
         self._pulled[:] = pulled
-        self._status("fmi2SetFMUstate", self._raw["fmi2SetFMUstate"](self.handle, state))
+        status = self._set_fmu_state(self.handle, state)
+        if status > 1:
+            self._status("fmi2SetFMUstate", status)
 
     def free_state(self, snapshot) -> None:
         if self.failed_status != fmi2Fatal:
-            self._raw["fmi2FreeFMUstate"](self.handle, byref(snapshot[0]))
+            self._free_fmu_state(self.handle, byref(snapshot[0]))
 
     # .. statuses ..
     def _status(self, function: str, status: int) -> None:

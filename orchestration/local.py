@@ -134,19 +134,21 @@ class LocalInstance:
             raise self._failure("get", error) from error
         return values
 
-    def pull_inputs(self, new_point: bool = True) -> None:
+    def pull_inputs(self, new_point: bool = True) -> bool:
         """As FmiInstance.pull_inputs."""
         set_values = self.component.set
-        unset = new_point
+        unset = new_point and self.holds_outputs
+        changed = False
         try:
             for k, (indices, fmi_type, sources) in enumerate(self._input_groups):
                 values = [source.values[i] for source, i in sources]
                 if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
                     set_values(indices, values, fmi_type)
                     self._pulled[k] = values
-                    unset = False
+                    unset, changed = False, True
         except Exception as error:
             raise self._failure("set", error) from error
+        return changed
 
     def step(self, time: float, step_size: float) -> None:
         if not self._call("do_step", self.component.do_step, time, step_size):

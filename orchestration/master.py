@@ -294,14 +294,14 @@ class _Master:
     def _exchange(self) -> None:
         """Exchange values at the new communication point without stepping: inputs take the
         outputs just computed and direct-feedthrough outputs follow them (only those are read
-        again), so indicators and recorded values computed from other instances' outputs
-        (e.g. a controller's switching surface) belong to this point, not to the step's
-        start."""
+        again, and only where an input was set), so indicators and recorded values computed
+        from other instances' outputs (e.g. a controller's switching surface) belong to this
+        point, not to the step's start."""
         for instance in self.step_order:
             if instance.has_inputs:
                 self.active = instance
-                instance.pull_inputs()
-                instance.read_feedthrough()
+                if instance.pull_inputs():
+                    instance.read_feedthrough()
 
     def _jacobi_step(self, time: float, step_size: float) -> None:
         self.time = time

@@ -19,8 +19,9 @@ with the attributes ``name``, ``log`` (lines the instance logged), ``values`` (t
 last read), ``has_inputs``, ``holds_outputs`` (a step leaves the outputs as they were: the
 master does not read them after it), ``initialized`` and ``failed_status`` (None, or the FMI status
 of the call that failed). ``pull_inputs`` sets only the input groups whose values changed
-since it set them, and at a ``new_point`` at least one (a sampled-data component samples at
-every point, inputs changed or not). A call that fails raises :class:`InstanceError`; a step after
+since it set them, and at a ``new_point`` at least one if the instance ``holds_outputs`` (a
+sampled-data component samples at every point, inputs changed or not); it returns whether it
+set anything (if not, the feedthrough outputs read last still hold). A call that fails raises :class:`InstanceError`; a step after
 which the instance wants to stop raises :class:`Terminated`.
 """
 from __future__ import annotations
