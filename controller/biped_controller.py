@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from operator import itemgetter
 
 from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT
 from plant.ideal_actuator import U_MAX
@@ -45,6 +46,7 @@ HIP_DS_MODES = ("free", "hold")
 
 INPUT_NAMES = ("x", "y", "vx", "vy", "hip_angle", "dhip_angle", "alpha_left", "alpha_right",
                "c_left", "c_right", "contact_left", "contact_right")
+_INPUTS = itemgetter(*INPUT_NAMES)   # a mapping's values of INPUT_NAMES, in that order
 
 
 @dataclass(frozen=True)
@@ -199,23 +201,23 @@ class BipedController(PlainState):
         self.alpha_lo, self.theta_lo, self.c_last = alpha_lo, theta_lo, c_stance
         self.s_footfall = math.nan
 
-    def _initialise(self, v):
+    def _initialise(self, hip_angle, alpha, feet_x, contact):
         self.s_footfall = math.nan
-        cl, cr = bool(v["contact_left"]), bool(v["contact_right"])
+        cl, cr = contact
         if cl and cr:
-            tr = LEFT if v["c_left"] <= v["c_right"] else RIGHT
+            tr = LEFT if feet_x[LEFT] <= feet_x[RIGHT] else RIGHT
             self.phase, self.stance, self.leading = PHASE_DS, tr, 1 - tr
-            self.c_last = v[("c_left", "c_right")[1 - tr]]
+            self.c_last = feet_x[1 - tr]
         else:
             st = RIGHT if cr and not cl else LEFT     # flight at start: take the left leg
-            self._lift_off(v, st, PHASE_SS if (cl or cr) else PHASE_FLIGHT)
-            self.c_last = v[("c_left", "c_right")[st]]
+            self._lift_off(hip_angle, alpha, st, PHASE_SS if (cl or cr) else PHASE_FLIGHT)
+            self.c_last = feet_x[st]
 
-    def _lift_off(self, v, stance, phase):
+    def _lift_off(self, hip_angle, alpha, stance, phase):
         """The other leg leaves the ground: latch α_lo and θ_lo (eqs. 21–22)."""
         self.phase, self.stance, self.leading = phase, stance, -1
-        self.alpha_lo = v[("alpha_left", "alpha_right")[stance]]
-        self.theta_lo = self._sigma(1 - stance) * v["hip_angle"]
+        self.alpha_lo = alpha[stance]
+        self.theta_lo = self._sigma(1 - stance) * hip_angle
 
     @staticmethod
     def _sigma(swing: int) -> float:
@@ -223,24 +225,32 @@ class BipedController(PlainState):
         return 1.0 if swing == RIGHT else -1.0
 
     # --- phase logic --------------------------------------------------------------------
+    # Below, the per-leg plant outputs are (left, right) pairs: ``alpha`` (alpha_left/right),
+    # ``feet_x`` (c_left/right) and ``contact`` (contact_left/right, as bools).
     def rho(self, v) -> float:
-        return rho_of_alpha(v[("alpha_left", "alpha_right")[self.stance]], self.alpha_lo,
-                            self.params.alpha_td)
+        return self._rho((v["alpha_left"], v["alpha_right"]))
+
+    def _rho(self, alpha) -> float:
+        return rho_of_alpha(alpha[self.stance], self.alpha_lo, self.params.alpha_td)
 
     def _advance_phase(self, v):
-        contact = (bool(v["contact_left"]), bool(v["contact_right"]))
+        self._next_phase(v["x"], v["hip_angle"], (v["alpha_left"], v["alpha_right"]),
+                         (v["c_left"], v["c_right"]),
+                         (bool(v["contact_left"]), bool(v["contact_right"])))
+
+    def _next_phase(self, x, hip_angle, alpha, feet_x, contact):
         if self.phase == 0:
-            self._initialise(v)
+            self._initialise(hip_angle, alpha, feet_x, contact)
             return
         if self.phase in (PHASE_SS, PHASE_FLIGHT):
             st, sw = self.stance, 1 - self.stance
-            if contact[sw] and self.rho(v) >= self.params.rho_touchdown_min:
+            if contact[sw] and self._rho(alpha) >= self.params.rho_touchdown_min:
                 self.phase, self.leading = PHASE_DS, sw          # touch-down of the swing leg
-                self.c_last = v[("c_left", "c_right")[sw]]
-                self.s_footfall = v["x"] - self.c_last
+                self.c_last = feet_x[sw]
+                self.s_footfall = x - self.c_last
                 self.steps += 1
                 if not contact[st]:                               # landed from flight
-                    self._lift_off(v, sw, PHASE_SS)
+                    self._lift_off(hip_angle, alpha, sw, PHASE_SS)
             elif contact[st]:
                 self.phase = PHASE_SS
             elif not contact[sw]:
@@ -248,55 +258,60 @@ class BipedController(PlainState):
         elif self.phase == PHASE_DS:
             tr, ld = self.stance, self.leading
             if contact[ld] and not contact[tr]:
-                self._lift_off(v, ld, PHASE_SS)                   # trailing leg lifts off
+                self._lift_off(hip_angle, alpha, ld, PHASE_SS)    # trailing leg lifts off
             elif not contact[ld] and not contact[tr]:
-                self._lift_off(v, ld, PHASE_FLIGHT)
+                self._lift_off(hip_angle, alpha, ld, PHASE_FLIGHT)
             elif contact[tr] and not contact[ld]:                 # leading foot bounced off
                 self.phase, self.leading = PHASE_SS, -1
                 self.steps -= 1
-                self.c_last, self.s_footfall = v[("c_left", "c_right")[tr]], math.nan
+                self.c_last, self.s_footfall = feet_x[tr], math.nan
 
     # --- the control law ----------------------------------------------------------------
     def update(self, v: Mapping[str, float]) -> BipedControlOutput:
         """Commands at this sample from the plant outputs ``v`` (see ``INPUT_NAMES``);
         commits the controller state (phase, latches, step count)."""
+        return self.update_from(*_INPUTS(v))
+
+    def update_from(self, x, y, vx, vy, hip_angle, dhip_angle, alpha_left, alpha_right,
+                    c_left, c_right, contact_left, contact_right) -> BipedControlOutput:
+        """:meth:`update` with the plant outputs as arguments, in the order of
+        ``INPUT_NAMES`` (what the BipedController component has)."""
         p = self.params
-        self._advance_phase(v)
-        x, y, vx, vy = v["x"], v["y"], v["vx"], v["vy"]
-        feet_x = (v["c_left"], v["c_right"])
-        zeta = [p.zeta0, p.zeta0]
+        alpha, feet_x = (alpha_left, alpha_right), (c_left, c_right)
+        self._next_phase(x, hip_angle, alpha, feet_x, (bool(contact_left), bool(contact_right)))
+        phase, stance = self.phase, self.stance
         beta_eq = [p.beta0, p.beta0]
         u = [0.0, 0.0]
         regime, h1, h2 = REGIME_OFF, math.nan, math.nan
         s = x - self.c_last
-        if self.phase == PHASE_DS:
+        if phase == PHASE_DS:
             rho, theta_ref, dtheta_ref, beta_ref = 1.0, math.nan, 0.0, p.beta0
             if p.hip_in_ds == "hold":
-                theta_ref = self._sigma(self.stance) * p.theta_td_rel
-                tau = p.kp_hip * (theta_ref - v["hip_angle"]) - p.kd_hip * v["dhip_angle"]
+                theta_ref = self._sigma(stance) * p.theta_td_rel
+                tau = p.kp_hip * (theta_ref - hip_angle) - p.kd_hip * dhip_angle
             else:
                 tau = 0.0
         else:
-            st, sw = self.stance, 1 - self.stance
-            rho = self.rho(v)
+            swing = 1 - stance
+            rho = self._rho(alpha)
             span = p.alpha_td - self.alpha_lo
             linear = 0.0 < rho < 1.0 and span > 0.0
-            drho = alpha_rate(x, y, vx, vy, feet_x[st]) / span if linear else 0.0
+            drho = alpha_rate(x, y, vx, vy, feet_x[stance]) / span if linear else 0.0
             th, dth, ddth = min_jerk(rho, self.theta_lo, p.theta_td_rel)
-            sig = self._sigma(sw)
+            sig = self._sigma(swing)
             theta_ref, dtheta_ref = sig * th, sig * dth * drho
-            tau = (p.kp_hip * (theta_ref - v["hip_angle"])
-                   + p.kd_hip * (dtheta_ref - v["dhip_angle"])
+            tau = (p.kp_hip * (theta_ref - hip_angle)
+                   + p.kd_hip * (dtheta_ref - dhip_angle)
                    + p.ff_inertia * sig * ddth * drho * drho)
             beta_ref, _ = retraction(rho, p.beta0, p.beta_ret, p.splits)
-            beta_eq[sw] = beta_ref
-        if p.stiffness_control and self.phase in (PHASE_SS, PHASE_DS):
-            double_support = self.phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
+            beta_eq[swing] = beta_ref
+        if p.stiffness_control and (phase == PHASE_SS or phase == PHASE_DS):
+            double_support = phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
             c2 = feet_x[self.leading] if double_support else math.nan
             u1, u2, regime, h1, h2 = law_inputs_on_reference(
-                x, y, vx, vy, feet_x[self.stance], c2, double_support, s, self.s_footfall,
+                x, y, vx, vy, feet_x[stance], c2, double_support, s, self.s_footfall,
                 self.reference.kernel_data, self._law.kernel_data)
-            u[self.stance] = u1
+            u[stance] = u1
             if double_support:
                 u[self.leading] = u2
         elif self.reference is not None:
@@ -304,9 +319,9 @@ class BipedController(PlainState):
             h1, h2 = y - y_ref, vx - v_ref
         tau = min(p.tau_max, max(-p.tau_max, tau))
         zmax = p.zeta0 + p.u_max
-        for i in (LEFT, RIGHT):
-            zeta[i] = min(zmax, max(0.0, p.zeta0 + u[i]))
-        return BipedControlOutput(zeta[0], zeta[1], beta_eq[0], beta_eq[1], tau, u[0], u[1],
-                                  self.phase, self.stance, self.leading, rho, self.alpha_lo,
-                                  theta_ref, dtheta_ref, beta_ref, regime, h1, h2, s,
-                                  self.steps)
+        u_left, u_right = u
+        return BipedControlOutput(min(zmax, max(0.0, p.zeta0 + u_left)),
+                                  min(zmax, max(0.0, p.zeta0 + u_right)), beta_eq[0],
+                                  beta_eq[1], tau, u_left, u_right, phase, stance,
+                                  self.leading, rho, self.alpha_lo, theta_ref, dtheta_ref,
+                                  beta_ref, regime, h1, h2, s, self.steps)

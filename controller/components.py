@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from operator import attrgetter
+from operator import attrgetter, itemgetter
 from pathlib import Path
 
 from plant.component import (INPUT, OUTPUT, PARAMETER, ComponentError, SampledController,
@@ -155,22 +155,19 @@ class StiffnessControllerComponent(SampledController):
 
     def controller_inputs(self):
         v = self.values
-        i = self.index
-        stance, phase = v[i["stance_leg"]], v[i["phase"]]
-        feet = [v[i["c_left"]] if stance == LEFT else v[i["c_right"]]]
+        x, y, vx, vy, c_left, c_right, phase, stance, leading = _STIFFNESS_INPUT_VALUES(v)
+        feet = [c_left if stance == LEFT else c_right]
         if phase == PHASE_DS:
-            feet.append(v[i["c_left"]] if v[i["leading_leg"]] == LEFT else v[i["c_right"]])
-        return v[i["x"]], v[i["y"]], v[i["vx"]], v[i["vy"]], phase, stance, feet
+            feet.append(c_left if leading == LEFT else c_right)
+        return x, y, vx, vy, phase, stance, feet
 
     def compute(self, controller, inputs):
         return controller.update(*inputs)
 
     def publish_output(self, out):
         store = self.values
-        for i, value in zip(_STIFFNESS_REAL_SLOTS, _STIFFNESS_REAL_FIELDS(out)):
-            store[i] = float(value)
-        for i, value in zip(_STIFFNESS_INTEGER_SLOTS, _STIFFNESS_INTEGER_FIELDS(out)):
-            store[i] = int(value)
+        store[_STIFFNESS_REAL_SLOTS] = map(float, _STIFFNESS_REAL_FIELDS(out))
+        store[_STIFFNESS_INTEGER_SLOTS] = map(int, _STIFFNESS_INTEGER_FIELDS(out))
 
     def _law(self) -> LawParams:
         return LawParams(self["m"], self["g"], self["lam1"], self["lam2"], self["beta0"],
@@ -273,20 +270,19 @@ class BipedControllerComponent(SampledController):
         for name, *_ in BIPED_COMMANDS:
             self[name] = _biped_initial_command(name)
 
-    def controller_inputs(self) -> dict:
-        v, i = self.values, self.index
-        return {name: v[i[name]] for name in INPUT_NAMES}
+    def controller_inputs(self) -> tuple:
+        """The plant outputs of ``INPUT_NAMES``, in that order."""
+        return _BIPED_INPUT_VALUES(self.values)
 
     def compute(self, controller, inputs):
-        return controller.update(inputs)
+        return controller.update_from(*inputs)
 
     def publish_output(self, out):
         """Undefined values (NaN: no reference, no hip reference in DS) are published as 0."""
         store = self.values
-        for i, value in zip(_BIPED_COMMAND_SLOTS, _BIPED_COMMAND_FIELDS(out)):
-            store[i] = value if math.isfinite(value) else 0.0
-        for i, value in zip(_BIPED_INTEGER_SLOTS, _BIPED_INTEGER_FIELDS(out)):
-            store[i] = int(value)
+        store[_BIPED_COMMAND_SLOTS] = [value if math.isfinite(value) else 0.0
+                                       for value in _BIPED_COMMAND_FIELDS(out)]
+        store[_BIPED_INTEGER_SLOTS] = map(int, _BIPED_INTEGER_FIELDS(out))
 
     def _params(self) -> BipedControlParams:
         return BipedControlParams(kp_hip=self["kp_hip"], kd_hip=self["kd_hip"], mu=self["mu"],
@@ -302,11 +298,23 @@ class BipedControllerComponent(SampledController):
         return reference_from_record(record)
 
 
-_BIPED_COMMAND_SLOTS = tuple(BipedControllerComponent.index[n] for n, *_ in BIPED_COMMANDS)
+def _slots(component, names) -> slice:
+    """The slice of ``component``'s values holding the variables ``names``, declared
+    consecutively in this order (so that they are published in one assignment)."""
+    first = component.index[names[0]]
+    if [component.index[name] for name in names] != list(range(first, first + len(names))):
+        raise ValueError(f"{component.__name__}: {names} are not consecutive")
+    return slice(first, first + len(names))
+
+
+_BIPED_COMMAND_SLOTS = _slots(BipedControllerComponent, [n for n, *_ in BIPED_COMMANDS])
 _BIPED_COMMAND_FIELDS = attrgetter(*(field for _, field, *_ in BIPED_COMMANDS))
-_BIPED_INTEGER_SLOTS = tuple(BipedControllerComponent.index[n] for n, *_ in BIPED_INTEGERS)
+_BIPED_INTEGER_SLOTS = _slots(BipedControllerComponent, [n for n, *_ in BIPED_INTEGERS])
 _BIPED_INTEGER_FIELDS = attrgetter(*(field for _, field, _ in BIPED_INTEGERS))
-_STIFFNESS_REAL_SLOTS = tuple(StiffnessControllerComponent.index[n]
-                              for n, *_ in STIFFNESS_REAL_OUTPUTS)
-_STIFFNESS_INTEGER_SLOTS = tuple(StiffnessControllerComponent.index[n]
-                                 for n, *_ in STIFFNESS_INTEGER_OUTPUTS)
+_BIPED_INPUT_VALUES = itemgetter(*(BipedControllerComponent.index[n] for n in INPUT_NAMES))
+_STIFFNESS_REAL_SLOTS = _slots(StiffnessControllerComponent,
+                               [n for n, *_ in STIFFNESS_REAL_OUTPUTS])
+_STIFFNESS_INTEGER_SLOTS = _slots(StiffnessControllerComponent,
+                                  [n for n, *_ in STIFFNESS_INTEGER_OUTPUTS])
+_STIFFNESS_INPUT_VALUES = itemgetter(*(StiffnessControllerComponent.index[n] for n in (
+    "x", "y", "vx", "vy", "c_left", "c_right", "phase", "stance_leg", "leading_leg")))

@@ -132,11 +132,13 @@ class StiffnessController(PlainState):
             self.footfalls += 1
         self.last_footfall = c_new
 
-    def next_alpha0(self) -> float:
-        """α0 of the reference that will hold after the next footfall (latched at lift-off)."""
-        ref = self.reference()
+    def next_alpha0(self, ref: FourierReference | None = None) -> float:
+        """α0 of the reference that will hold after the next footfall (latched at lift-off);
+        ``ref``: the current reference, if at hand."""
+        if ref is None:
+            ref = self.reference()
         seg, k = self._after_footfall(self.last_footfall + ref.step_length)
-        return self.reference(seg, k).alpha0
+        return self.schedule.reference(seg, k).alpha0
 
     def update(self, x, y, vx, vy, phase, stance_leg, feet) -> ControlOutput:
         """u at this communication point (eqs. 17–19 on the reference of eq. 11). ``feet`` =
@@ -150,22 +152,25 @@ class StiffnessController(PlainState):
         if c_last != self.last_footfall:
             self.on_footfall(c_last)
         ev_eps = eps_indicator(phase, x, feet[0], self.law.eps)
-        ref = self.reference()
+        ref = self.schedule.reference(self.segment, self.blend_k)
         if not self.enabled:
             y_ref, _, _, v_ref, _ = ref.evaluate(x - c_last)
-            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - y_ref, vx - v_ref, ev_eps)
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - y_ref, vx - v_ref, ev_eps,
+                                ref)
         double_support = len(feet) == 2
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
             x, y, vx, vy, feet[0], c_last if double_support else math.nan, double_support,
             x - c_last, math.nan, ref.kernel_data, self.law.kernel_data)
-        return self._output(u1, u2, stance_leg, regime, h1, h2, ev_eps)
+        return self._output(u1, u2, stance_leg, regime, h1, h2, ev_eps, ref)
 
-    def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps) -> ControlOutput:
-        """Leg roles (1: stance/trailing, 2: leading) to physical knees."""
+    def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps, ref=None) -> ControlOutput:
+        """Leg roles (1: stance/trailing, 2: leading) to physical knees; ``ref``: the
+        current reference, if at hand."""
         u_left, u_right = (u1, u2) if stance_leg == LEFT else (u2, u1)
         z0 = self.law.zeta0
-        return ControlOutput(u_left, u_right, z0 + u_left, z0 + u_right, self.next_alpha0(),
-                             regime, h1, h2, ev_eps, self.segment, self.weight())
+        return ControlOutput(u_left, u_right, z0 + u_left, z0 + u_right, self.next_alpha0(ref),
+                             regime, h1, h2, ev_eps, self.segment,
+                             self.schedule.weight(self.blend_k))
 
 
 def eps_indicator(phase: int, x: float, c1: float, eps: float) -> float:

@@ -95,12 +95,15 @@ _FIRST = np.cumsum([0] + [2 if per_leg else 1 for *_, per_leg in _OUTPUT_SPEC]).
  O_E_KIN, O_E_GRAV, O_E_SPRING, O_E_CONTACT, O_E_TOTAL, O_HIP_TORQUE, O_HIP_POWER,
  O_HIP_CURRENT, O_HIP_VOLTAGE, O_HIP_POWER_ELEC, O_KNEE_TORQUE, O_ZETA, O_BETA_EQ,
  O_HIP_TORQUE_CMD, O_EV_TOUCHDOWN, O_EV_LIFTOFF, O_EVENT_TIME) = _FIRST[:-1]
+N_OUTPUTS = len(OUTPUTS)
 _NAMES = tuple(name for name, _ in OUTPUTS)
 _BOOLEANS = tuple(name for name, kind in OUTPUTS if kind == "boolean")
 _INTEGERS = tuple(name for name, kind in OUTPUTS if kind == "integer")
 
 TWO_PI = 2.0 * math.pi
-_ZETA_L, _BEQ_L, _TAU = H_U + U_ZETA, H_U + U_BEQ, H_U + U_TAU   # input slots of hs
+# the inputs in hs: zeta_left, zeta_right, beta_eq_left, beta_eq_right, hip torque (U_*)
+_INPUTS = slice(H_U, H_U + NU)
+assert (U_ZETA, U_BEQ, U_TAU, NU) == (0, 2, 4, 5)
 
 
 @njit(cache=True)
@@ -289,10 +292,9 @@ class BipedSimulator:
         hi = self.params.zeta0 + U_MAX
         if (0.0 <= zeta_left <= hi and 0.0 <= zeta_right <= hi and 0.0 < beta_eq_left < TWO_PI
                 and 0.0 < beta_eq_right < TWO_PI and -math.inf < hip_torque_cmd < math.inf):
-            hs = self.hs
-            values = (zeta_left, zeta_right, beta_eq_left, beta_eq_right, hip_torque_cmd)
-            if values != (hs[_ZETA_L], hs[_ZETA_L + 1], hs[_BEQ_L], hs[_BEQ_L + 1], hs[_TAU]):
-                hs[_ZETA_L], hs[_ZETA_L + 1], hs[_BEQ_L], hs[_BEQ_L + 1], hs[_TAU] = values
+            values = [zeta_left, zeta_right, beta_eq_left, beta_eq_right, hip_torque_cmd]
+            if values != self.hs[_INPUTS].tolist():
+                self.hs[_INPUTS] = values
                 self._outputs = None
             return
         self.set_knee(zeta_left, zeta_right, beta_eq_left, beta_eq_right)  # raises, naming it
@@ -404,7 +406,7 @@ class BipedSimulator:
         """All outputs (SI units) in the order of :data:`OUTPUTS`, booleans as 0/1; read-only,
         computed once per state and inputs."""
         if self._outputs is None:
-            out = np.empty(len(OUTPUTS))
+            out = np.empty(N_OUTPUTS)
             fill_outputs(self.hs, self.P, out, self._work)
             out.flags.writeable = False
             self._outputs = out

@@ -10,6 +10,7 @@ import json
 import math
 import re
 from dataclasses import fields
+from operator import itemgetter
 
 import numpy as np
 
@@ -138,23 +139,26 @@ class SslipPlantComponent(Component):
         _SSLIP_OUTPUTS.publish(self.values, self.sim.output_array())
 
     def compute_feedthrough(self):
-        zeta = (self["zeta_left"], self["zeta_right"])
-        if zeta != self.sim.knee_stiffness() and all(math.isfinite(z) and z > 0 for z in zeta):
-            self.sim.set_knee_stiffness(*zeta)
-            _SSLIP_FEEDTHROUGH.publish(self.values, self.sim.output_array())
+        v = self.values
+        zeta_left, zeta_right = v[_SSLIP_ZETA_L], v[_SSLIP_ZETA_R]
+        if ((zeta_left, zeta_right) != self.sim.knee_stiffness()
+                and 0.0 < zeta_left < math.inf and 0.0 < zeta_right < math.inf):
+            self.sim.set_knee_stiffness(zeta_left, zeta_right)
+            _SSLIP_FEEDTHROUGH.publish(v, self.sim.output_array())
 
     def advance(self, t, h):
         sim = self.sim
         if not sim.running:
-            self.stop_message = f"S-SLIP motion ended at t = {sim.t:.9f} s: {sim.outcome}"
-            return False
-        sim.set_inputs(self["zeta_left"], self["zeta_right"], self["alpha0_next"])
+            return self._stopped()
+        v = self.values
+        sim.set_inputs(v[_SSLIP_ZETA_L], v[_SSLIP_ZETA_R], v[_SSLIP_ALPHA0_NEXT])
         events = sim.advance(t + h)
-        self["event_time"] = events[-1].time if events else math.nan
-        if not sim.running:
-            self.stop_message = f"S-SLIP motion ended at t = {sim.t:.9f} s: {sim.outcome}"
-            return False
-        return True
+        v[_SSLIP_EVENT_TIME] = events[-1].time if events else math.nan
+        return True if sim.running else self._stopped()
+
+    def _stopped(self) -> bool:
+        self.stop_message = f"S-SLIP motion ended at t = {self.sim.t:.9f} s: {self.sim.outcome}"
+        return False
 
     def model_state(self):
         return self.sim.snapshot()
@@ -170,7 +174,10 @@ class SslipPlantComponent(Component):
 
 class OutputMap:
     """Where a model's output array (one float per output, in the order ``table``) goes in a
-    component's values, converted to each output's declared type."""
+    component's values, converted to each output's declared type.
+
+    ``slots`` holds the (value index, array index) pairs per type; :meth:`publish` copies
+    each run of consecutive pairs with one slice assignment."""
 
     def __init__(self, component: type[Component], table, feedthrough_only: bool = False):
         table = list(table)
@@ -181,19 +188,36 @@ class OutputMap:
                                       and (v.depends_on is None or v.depends_on
                                            or not feedthrough_only))
                       for fmi_type in (REAL, INTEGER, BOOLEAN)}
+        self._real_runs = _runs(self.slots[REAL])
+        # bool(v) of a float is v != 0.0
+        self._converted_runs = tuple((convert, *run) for fmi_type, convert in
+                                     ((INTEGER, int), (BOOLEAN, bool))
+                                     for run in _runs(self.slots[fmi_type]))
 
     def publish(self, store: list, array) -> None:
         values = array.tolist()
-        for i, j in self.slots[REAL]:
-            store[i] = values[j]
-        for i, j in self.slots[INTEGER]:
-            store[i] = int(values[j])
-        for i, j in self.slots[BOOLEAN]:
-            store[i] = values[j] != 0.0
+        for to, of in self._real_runs:
+            store[to] = values[of]
+        for convert, to, of in self._converted_runs:
+            store[to] = map(convert, values[of])
+
+
+def _runs(slots) -> tuple[tuple[slice, slice], ...]:
+    """The (value index, array index) pairs ``slots`` as runs of pairs consecutive in both:
+    (slice of the values, slice of the array) each."""
+    runs = []   # [first value index, end, first array index, end]
+    for i, j in slots:
+        if runs and runs[-1][1] == i and runs[-1][3] == j:
+            runs[-1][1], runs[-1][3] = i + 1, j + 1
+        else:
+            runs.append([i, i + 1, j, j + 1])
+    return tuple((slice(a, b), slice(c, d)) for a, b, c, d in runs)
 
 
 _SSLIP_OUTPUTS = OutputMap(SslipPlantComponent, OUTPUT_NAMES)
 _SSLIP_FEEDTHROUGH = OutputMap(SslipPlantComponent, OUTPUT_NAMES, feedthrough_only=True)
+_SSLIP_ZETA_L, _SSLIP_ZETA_R, _SSLIP_ALPHA0_NEXT, _SSLIP_EVENT_TIME = (
+    SslipPlantComponent.index[name] for name in (*_ZETA_INPUTS, "alpha0_next", "event_time"))
 
 
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------
@@ -306,34 +330,36 @@ class KneeActuatorComponent(Component):
         self._publish("beta_eq", self._knees("beta_eq_cmd"))
 
     def compute_outputs(self):
-        actuator = self.actuator
-        if self["mode"] == MODE_VSAUT2:
-            zeta_l, zeta_r, beta_eq_l, beta_eq_r, pivot_l, pivot_r = actuator.knee_values()
-            self._publish("zeta", (zeta_l, zeta_r))
-            self._publish("beta_eq", (beta_eq_l, beta_eq_r))
-            self._publish("pivot", (pivot_l, pivot_r))
-        elif actuator.params.tau == 0.0:     # direct feedthrough of the commands
-            self._publish("zeta", self._clipped(self._knees("zeta_cmd")))
-            self._publish("beta_eq", self._knees("beta_eq_cmd"))
+        v = self.values
+        if v[_MODE] == MODE_VSAUT2:
+            (v[_ZETA_L], v[_ZETA_R], v[_BETA_EQ_L], v[_BETA_EQ_R], v[_PIVOT_L],
+             v[_PIVOT_R]) = self.actuator.knee_values()
+        elif self.actuator.params.tau == 0.0:     # direct feedthrough of the commands
+            self._feed_commands_through(v)
         else:
-            self._publish("zeta", actuator.zeta.tolist())
-            self._publish("beta_eq", actuator.beta_eq.tolist())
+            self._publish("zeta", self.actuator.zeta.tolist())
+            self._publish("beta_eq", self.actuator.beta_eq.tolist())
+
+    def compute_feedthrough(self):
+        """Only the ideal actuator without lag feeds its commands through: otherwise every
+        output is a function of the actuator's state, which the inputs do not change, so the
+        values computed since the last step (or restored with them) stand."""
+        v = self.values
+        if v[_MODE] == MODE_IDEAL and self.actuator.params.tau == 0.0:
+            self._feed_commands_through(v)
 
     def advance(self, t, h):
-        if self["mode"] == MODE_IDEAL:
-            self.actuator.step(h, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"),
-                               self._knees("beta"), self._knees("dbeta"))
-            self._publish("power", self.actuator.power.tolist())
-            self._publish("E_act", self.actuator.energy.tolist())
+        v = self.values
+        if v[_MODE] == MODE_IDEAL:
+            v[_E_ACT_L], v[_E_ACT_R], v[_POWER_L], v[_POWER_R] = \
+                self.actuator.step_knees(h, *_KNEE_INPUTS(v))
             return True
-        self.actuator.step_knees(h, *self._knees("zeta_cmd"), *self._knees("beta_eq_cmd"),
-                                 *self._knees("beta"), *self._knees("dbeta"))
-        left, right = self.actuator.step_energies.tolist()
-        spring = (left[E_PORT1] + left[E_PORT2], right[E_PORT1] + right[E_PORT2])
-        self._publish("E_act", spring)
-        self._publish("power", (spring[0] / h, spring[1] / h))
-        self._publish("power_stiffness", (left[E_EL1] / h, right[E_EL1] / h))
-        self._publish("power_equilibrium", (left[E_EL2] / h, right[E_EL2] / h))
+        left, right = self.actuator.step_knees(h, *_KNEE_INPUTS(v))
+        spring_left, spring_right = left[E_PORT1] + left[E_PORT2], right[E_PORT1] + right[E_PORT2]
+        v[_E_ACT_L], v[_E_ACT_R] = spring_left, spring_right
+        v[_POWER_L], v[_POWER_R] = spring_left / h, spring_right / h
+        v[_POWER_STIFFNESS_L], v[_POWER_STIFFNESS_R] = left[E_EL1] / h, right[E_EL1] / h
+        v[_POWER_EQUILIBRIUM_L], v[_POWER_EQUILIBRIUM_R] = left[E_EL2] / h, right[E_EL2] / h
         return True
 
     def model_state(self):
@@ -345,6 +371,15 @@ class KneeActuatorComponent(Component):
     def _clipped(self, zeta_cmd) -> tuple[float, float]:
         low, high = self["zeta_min"], self["zeta_max"]
         return tuple(clip_stiffness(z, low, high) for z in zeta_cmd)
+
+    @staticmethod
+    def _feed_commands_through(v: list) -> None:
+        """The ideal actuator without lag (Sec. III): the commanded stiffness clipped to
+        [zeta_min, zeta_max] and the commanded equilibrium angle, into the outputs."""
+        low, high = v[_ZETA_MIN], v[_ZETA_MAX]
+        v[_ZETA_L] = clip_stiffness(v[_ZETA_CMD_L], low, high)
+        v[_ZETA_R] = clip_stiffness(v[_ZETA_CMD_R], low, high)
+        v[_BETA_EQ_L], v[_BETA_EQ_R] = v[_BETA_EQ_CMD_L], v[_BETA_EQ_CMD_R]
 
     def _params(self) -> IdealActuatorParams:
         return IdealActuatorParams(zeta0=self["zeta0"], zeta_min=self["zeta_min"],
@@ -371,6 +406,19 @@ class KneeActuatorComponent(Component):
 _KNEE_SLOTS = {prefix: tuple(KneeActuatorComponent.index[f"{prefix}_{leg}"] for leg in LEGS)
                for prefix in ("zeta_cmd", "beta_eq_cmd", "beta", "dbeta", "zeta", "beta_eq",
                               "power", "E_act", "power_stiffness", "power_equilibrium", "pivot")}
+# the value slots of the per-step work, by name
+_MODE, _ZETA_MIN, _ZETA_MAX = (KneeActuatorComponent.index[name]
+                               for name in ("mode", "zeta_min", "zeta_max"))
+(_ZETA_CMD_L, _ZETA_CMD_R), (_BETA_EQ_CMD_L, _BETA_EQ_CMD_R) = (_KNEE_SLOTS["zeta_cmd"],
+                                                                _KNEE_SLOTS["beta_eq_cmd"])
+(_ZETA_L, _ZETA_R), (_BETA_EQ_L, _BETA_EQ_R) = _KNEE_SLOTS["zeta"], _KNEE_SLOTS["beta_eq"]
+(_PIVOT_L, _PIVOT_R), (_POWER_L, _POWER_R) = _KNEE_SLOTS["pivot"], _KNEE_SLOTS["power"]
+_E_ACT_L, _E_ACT_R = _KNEE_SLOTS["E_act"]
+_POWER_STIFFNESS_L, _POWER_STIFFNESS_R = _KNEE_SLOTS["power_stiffness"]
+_POWER_EQUILIBRIUM_L, _POWER_EQUILIBRIUM_R = _KNEE_SLOTS["power_equilibrium"]
+# the inputs in the order of the actuators' step_knees, read in one call
+_KNEE_INPUTS = itemgetter(*(slot for prefix in ("zeta_cmd", "beta_eq_cmd", "beta", "dbeta")
+                            for slot in _KNEE_SLOTS[prefix]))
 
 
 # --- 4-link biped plant (Sec. V) ---------------------------------------------------------------
@@ -536,7 +584,7 @@ class BipedPlantComponent(Component):
         self.sim.restore(state)
 
     def _apply_inputs(self):
-        self.sim.set_inputs(*[self.values[i] for i in _BIPED_INPUT_SLOTS])
+        self.sim.set_inputs(*_BIPED_INPUT_VALUES(self.values))
 
     def _params(self) -> BipedParams:
         return biped_params_from({name: self[name] for name in BIPED_MODEL_PARAMETERS})
@@ -547,3 +595,4 @@ _BIPED_PHASE = _BIPED_NAMES.index("phase")
 _BIPED_OUTPUTS = OutputMap(BipedPlantComponent, _BIPED_NAMES)
 _BIPED_FEEDTHROUGH = OutputMap(BipedPlantComponent, _BIPED_NAMES, feedthrough_only=True)
 _BIPED_INPUT_SLOTS = tuple(BipedPlantComponent.index[name] for name, *_ in BIPED_INPUTS)
+_BIPED_INPUT_VALUES = itemgetter(*_BIPED_INPUT_SLOTS)   # in the order of set_inputs

@@ -181,17 +181,32 @@ class IdealKneeActuator:
         ``beta`` and ``dbeta`` are the knee angles and rates at t. Each argument is a
         (left, right) pair or one value for both knees.
         """
+        self.step_knees(h, *knee_pair(zeta_cmd), *knee_pair(beta_eq_cmd), *knee_pair(beta),
+                        *knee_pair(dbeta))
+
+    def step_knees(self, h: float, zeta_cmd_left: float, zeta_cmd_right: float,
+                   beta_eq_cmd_left: float, beta_eq_cmd_right: float, beta_left: float,
+                   beta_right: float, dbeta_left: float,
+                   dbeta_right: float) -> tuple[float, float, float, float]:
+        """:meth:`step` with every argument a float, per knee (what the KneeActuator component
+        has; no conversion). Returns the step's (energy_left, energy_right, power_left,
+        power_right), the new :attr:`energy` and :attr:`power` as floats."""
         if not h > 0.0:
             raise ValueError(f"step size must be > 0 s, got {h!r}")
-        zeta_cmd, beta_eq_cmd = knee_pair(zeta_cmd), knee_pair(beta_eq_cmd)
-        beta, dbeta = knee_pair(beta), knee_pair(dbeta)
-        zeta_old = self._state[STATE_ZETA:STATE_ZETA + 2].tolist()
-        beta_eq_old = self._state[STATE_BETA_EQ:STATE_BETA_EQ + 2].tolist()
-        (zeta_left, beta_eq_left, energy_left), (zeta_right, beta_eq_right, energy_right) = (
-            _knee_step(self.params, h, zeta_cmd[k], beta_eq_cmd[k], beta[k], dbeta[k],
-                       zeta_old[k], beta_eq_old[k]) for k in (0, 1))
+        # zeta then beta_eq of both knees (layout STATE_*), as floats
+        zeta_left, zeta_right, beta_eq_left, beta_eq_right = \
+            self._state[STATE_ZETA:STATE_BETA_EQ + 2].tolist()
+        params = self.params
+        zeta_left, beta_eq_left, energy_left = _knee_step(
+            params, h, zeta_cmd_left, beta_eq_cmd_left, beta_left, dbeta_left, zeta_left,
+            beta_eq_left)
+        zeta_right, beta_eq_right, energy_right = _knee_step(
+            params, h, zeta_cmd_right, beta_eq_cmd_right, beta_right, dbeta_right, zeta_right,
+            beta_eq_right)
+        power_left, power_right = energy_left / h, energy_right / h
         self._state[:] = (zeta_left, zeta_right, beta_eq_left, beta_eq_right,
-                          energy_left, energy_right, energy_left / h, energy_right / h)
+                          energy_left, energy_right, power_left, power_right)
+        return energy_left, energy_right, power_left, power_right
 
 
 def _knee_step(params: IdealActuatorParams, h: float, zeta_cmd: float, beta_eq_target: float,

@@ -19,6 +19,7 @@ from .codes import LEFT, RIGHT
 from .params import SslipParams, check_alpha0, check_finite, check_positive
 
 HALF_PI = 0.5 * math.pi
+_RUNNING_PHASES = (k.PHASE_SS, k.PHASE_DS)
 
 
 ENERGY_NAMES = ("E_kin", "E_grav", "E_spring", "E_total")
@@ -117,7 +118,8 @@ class SslipSimulator:
         while True:
             n = k.advance(self.hs, self.P, float(t_end), mode, self._ev_t, self._ev_code,
                           self._ev_state)
-            events.extend(self._event(i) for i in range(n))
+            if n:
+                events.extend(self._event(i) for i in range(n))
             if n < self.EVENT_BUFFER or not self.running or (mode != k.RUN_TO_END and events):
                 return events
 
@@ -168,7 +170,7 @@ class SslipSimulator:
 
     @property
     def running(self) -> bool:
-        return self.phase in (k.PHASE_SS, k.PHASE_DS)
+        return self.hs[k.H_PHASE] in _RUNNING_PHASES   # (a phase is a whole number)
 
     @property
     def outcome(self) -> str:
@@ -235,7 +237,7 @@ class SslipSimulator:
         return rates[0], rates[1]
 
     def knee_stiffness(self) -> tuple[float, float]:
-        return float(self.hs[k.H_ZETA_L]), float(self.hs[k.H_ZETA_R])
+        return self.hs.item(k.H_ZETA_L), self.hs.item(k.H_ZETA_R)
 
     # --- outputs (DESIGN contract; plant.sslip_kernel.outputs) ---------------------------
     def output_array(self) -> np.ndarray:

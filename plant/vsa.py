@@ -505,8 +505,9 @@ class VsaKneeActuator:
     def knee_values(self) -> tuple[float, float, float, float, float, float]:
         """(ζ_left, ζ_right, β_eq,left, β_eq,right, p_left, p_right) as floats: :attr:`zeta`,
         :attr:`beta_eq` and :attr:`p` at once, without arrays (the same numbers)."""
-        p_left, p_right = self._state[STATE_PIVOT:STATE_PIVOT + 2].tolist()
-        beta_eq_left, beta_eq_right = self._state[STATE_BETA_EQ:STATE_BETA_EQ + 2].tolist()
+        # p, p' and beta_eq of both knees (layout STATE_*) in one conversion
+        p_left, p_right, _, _, beta_eq_left, beta_eq_right = \
+            self._state[STATE_PIVOT:STATE_BETA_EQ + 2].tolist()
         k0, length = self.params.K0, self.params.lever_length
         ratio_left, ratio_right = (length - p_left) / p_left, (length - p_right) / p_right
         return (k0 * ratio_left * ratio_left, k0 * ratio_right * ratio_right, beta_eq_left,
@@ -545,12 +546,17 @@ class VsaKneeActuator:
 
     def step_knees(self, h: float, zeta_cmd_left: float, zeta_cmd_right: float,
                    beta_eq_cmd_left: float, beta_eq_cmd_right: float, beta_left: float,
-                   beta_right: float, dbeta_left: float, dbeta_right: float) -> None:
+                   beta_right: float, dbeta_left: float,
+                   dbeta_right: float) -> tuple[list[float], list[float]]:
         """:meth:`step` with every argument a float, per knee (no conversion: the caller's
-        floats go to the compiled kernel as they are)."""
+        floats go to the compiled kernel as they are). Returns the energies of the step,
+        :attr:`step_energies` as floats: (left, right), each in the order of
+        :data:`ENERGY_NAMES`."""
         if not h > 0.0:
             raise ValueError(f"step size must be > 0 s, got {h!r}")
         n = max(1, math.ceil(h / self.params.substep - 1e-9))
         _advance_knees(self._constants, self._state, h, n, zeta_cmd_left, zeta_cmd_right,
                        beta_eq_cmd_left, beta_eq_cmd_right, beta_left, beta_right, dbeta_left,
                        dbeta_right)
+        energies = self._state[STATE_STEP_ENERGIES:STATE_TIME].tolist()
+        return energies[:N_ENERGIES], energies[N_ENERGIES:]
