@@ -35,14 +35,26 @@ from dataclasses import dataclass
 from operator import itemgetter
 
 from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT
+from plant.component import FINITE, NON_NEGATIVE, between, one_of
 from plant.ideal_actuator import U_MAX
 
 from .plain_state import PlainState
 from .min_jerk import min_jerk, min_jerk_piece
 from .references import FourierReference
-from .stiffness_law import REGIME_OFF, LawParams, law_inputs_on_reference
+from .stiffness_law import LAW_RANGES, REGIME_OFF, LawParams, law_inputs_on_reference
 
 HIP_DS_MODES = ("free", "hold")
+# hip_in_ds as its index in HIP_DS_MODES (the controller component's Integer parameter)
+HIP_IN_DS_RANGE = one_of(*range(len(HIP_DS_MODES)), labels=HIP_DS_MODES)
+# Valid ranges of BipedControlParams: the hip PD gains and torque limit >= 0; the law's
+# parameters (zeta0 > 0, eps, mu >= 0) as the law declares them (controller.stiffness_law)
+BIPED_CONTROL_RANGES = {"kp_hip": NON_NEGATIVE, "kd_hip": NON_NEGATIVE, "tau_max": NON_NEGATIVE,
+                        **{name: LAW_RANGES[name] for name in ("zeta0", "eps", "mu")}}
+# Valid ranges of a start mid-swing (BipedController.start_single_support): the stance
+# virtual leg's angle of attack at the swing lift-off, in (0, pi) with the hip above the
+# foot; the swing-minus-stance hip angle then, in (-pi, pi); the stance foot position
+START_RANGES = {"alpha_lo": between(0.0, math.pi, True, True),
+                "theta_lo": between(-math.pi, math.pi, True, True), "c_stance": FINITE}
 
 INPUT_NAMES = ("x", "y", "vx", "vy", "hip_angle", "dhip_angle", "alpha_left", "alpha_right",
                "c_left", "c_right", "contact_left", "contact_right")
@@ -87,9 +99,8 @@ class BipedControlParams:
             raise ValueError(f"splits must satisfy 0 < s1 < s2 < s3 < 1, got {self.splits}")
         if not self.alpha_td > self.alpha0:
             raise ValueError("alpha_td must exceed alpha0")
-        for name in ("kp_hip", "kd_hip", "tau_max", "zeta0"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        for name, valid in BIPED_CONTROL_RANGES.items():
+            valid.check(name, getattr(self, name))
 
     @property
     def theta_td_rel(self) -> float:
@@ -197,6 +208,9 @@ class BipedController(PlainState):
                              c_stance: float):
         """Start in SS on ``stance`` as if the other leg had lifted off at α_lo with the
         swing-minus-stance hip angle θ_lo (for starts mid-swing, e.g. at VLO)."""
+        for name, value in (("alpha_lo", alpha_lo), ("theta_lo", theta_lo),
+                            ("c_stance", c_stance)):
+            START_RANGES[name].check(name, value)
         self.phase, self.stance, self.leading = PHASE_SS, stance, -1
         self.alpha_lo, self.theta_lo, self.c_last = alpha_lo, theta_lo, c_stance
         self.s_footfall = math.nan

@@ -7,23 +7,28 @@ held over the step.
 """
 from __future__ import annotations
 
-import json
 import math
 from operator import attrgetter, itemgetter
 from pathlib import Path
 
-from plant.component import (INPUT, OUTPUT, PARAMETER, ComponentError, SampledController,
-                             boolean, integer, real, string)
+from plant.component import (INPUT, OUTPUT, PARAMETER, ParameterError, SampledController,
+                             boolean, integer, one_of, real, string)
 from plant.biped_start import PASSIVE_START
 from plant.codes import LEFT, PHASE_DS
+from plant.gaits import Y0_GUESS_RANGE, GaitNotFound
 from plant.ideal_actuator import U_MAX, ZETA_MIN_FRACTION
-from plant.params import PAPER_SSLIP, SslipParams
+from plant.params import (ALPHA0_RANGE, FROUDE_RANGE, PAPER_SSLIP, ZETA_N_RANGE, SslipParams,
+                          check_relative)
 
 from . import references
-from .biped_controller import HIP_DS_MODES, INPUT_NAMES, BipedControlParams, BipedController
-from .gait_controller import GaitSchedule, StiffnessController
-from .references import FAST_GAIT, SLOW_GAIT, GaitSpec, reference_from_record
-from .stiffness_law import LawParams
+from .biped_controller import (BIPED_CONTROL_RANGES, HIP_DS_MODES, HIP_IN_DS_RANGE, INPUT_NAMES,
+                               START_RANGES, BipedControlParams, BipedController)
+from .gait_controller import (BLEND_CURVE_RANGE, BLEND_CURVES, BLEND_STEPS_RANGE,
+                              SWITCH_METHOD_RANGE, SWITCH_METHODS, SWITCH_X_RANGE, GaitSchedule,
+                              StiffnessController)
+from .references import (FAST_GAIT, SLOW_GAIT, GaitSpec, read_reference_file,
+                         reference_from_json)
+from .stiffness_law import LAW_RANGES, LawParams
 
 # References of the default gaits, fitted when the FMU is built (fmus/build.py); other gaits
 # are found and fitted at initialisation (once per process).
@@ -73,14 +78,20 @@ _STIFFNESS_INTEGER_FIELDS = attrgetter(*(field for _, field, _ in STIFFNESS_INTE
 _ALL_INPUTS = None   # outputs depend on every input
 
 
+# n_switches: how many of the gait switches at switch_x1, switch_x2 are made
+N_SWITCHES_RANGE = one_of(0, 1, 2, labels=("gait 1 only", "gait 1 -> 2", "gait 1 -> 2 -> 1"))
+
+
 def _gait_parameters(spec: GaitSpec, tag: str) -> tuple:
     return (real(f"{tag}_alpha0", PARAMETER, "rad", f"{tag}: angle of attack, (0, pi/2)",
-                 spec.alpha0),
+                 spec.alpha0, valid=ALPHA0_RANGE),
             real(f"{tag}_zeta", PARAMETER, "1", f"{tag}: normalised knee stiffness, eq. (7)",
-                 spec.zeta_n),
-            real(f"{tag}_froude", PARAMETER, "1", f"{tag}: average Froude number", spec.froude),
+                 spec.zeta_n, valid=ZETA_N_RANGE),
+            real(f"{tag}_froude", PARAMETER, "1", f"{tag}: average Froude number", spec.froude,
+                 valid=FROUDE_RANGE),
             real(f"{tag}_y0_guess", PARAMETER, "1",
-                 f"{tag}: normalised VLO height near which to find the gait", spec.y0_guess))
+                 f"{tag}: normalised VLO height near which to find the gait", spec.y0_guess,
+                 valid=Y0_GUESS_RANGE))
 
 
 class StiffnessControllerComponent(SampledController):
@@ -96,30 +107,41 @@ class StiffnessControllerComponent(SampledController):
                    "switching by blended references")
     default_stop_time = 12.0
     variables = (
-        real("m", PARAMETER, "kg", "hip mass", PAPER_SSLIP.m),
-        real("lam1", PARAMETER, "m", "upper leg length", PAPER_SSLIP.lam1),
-        real("lam2", PARAMETER, "m", "lower leg length", PAPER_SSLIP.lam2),
-        real("beta0", PARAMETER, "rad", "knee rest angle", PAPER_SSLIP.beta0),
-        real("g", PARAMETER, "m/s2", "gravity", PAPER_SSLIP.g),
-        real("zeta0", PARAMETER, "N.m/rad", "nominal knee stiffness (zeta_i = zeta0 + u_i)", _Z),
+        real("m", PARAMETER, "kg", "hip mass", PAPER_SSLIP.m, valid=LAW_RANGES["m"]),
+        real("lam1", PARAMETER, "m", "upper leg length", PAPER_SSLIP.lam1,
+             valid=LAW_RANGES["lam1"]),
+        real("lam2", PARAMETER, "m", "lower leg length", PAPER_SSLIP.lam2,
+             valid=LAW_RANGES["lam2"]),
+        real("beta0", PARAMETER, "rad", "knee rest angle", PAPER_SSLIP.beta0,
+             valid=LAW_RANGES["beta0"]),
+        real("g", PARAMETER, "m/s2", "gravity", PAPER_SSLIP.g, valid=LAW_RANGES["g"]),
+        real("zeta0", PARAMETER, "N.m/rad", "nominal knee stiffness (zeta_i = zeta0 + u_i)", _Z,
+             valid=LAW_RANGES["zeta0"]),
         real("eps", PARAMETER, "m", "half-width of the height-control zone around VLO, eq. (17)",
-             0.1),
-        real("kp", PARAMETER, "1/s2", "height gain kappa_p", 50.0),
-        real("kd", PARAMETER, "1/s", "height gain kappa_d", 25.0),
-        real("kv", PARAMETER, "1/s", "velocity gain kappa_v", 50.0),
-        real("zeta_min", PARAMETER, "N.m/rad", "lowest commanded stiffness",
-             ZETA_MIN_FRACTION * _Z),
-        real("zeta_max", PARAMETER, "N.m/rad", "highest commanded stiffness", _Z + U_MAX),
+             0.1, valid=LAW_RANGES["eps"]),
+        real("kp", PARAMETER, "1/s2", "height gain kappa_p", 50.0, valid=LAW_RANGES["kp"]),
+        real("kd", PARAMETER, "1/s", "height gain kappa_d", 25.0, valid=LAW_RANGES["kd"]),
+        real("kv", PARAMETER, "1/s", "velocity gain kappa_v", 50.0, valid=LAW_RANGES["kv"]),
+        real("zeta_min", PARAMETER, "N.m/rad", "lowest commanded stiffness, in [0, zeta0)",
+             ZETA_MIN_FRACTION * _Z, valid=LAW_RANGES["zeta_min"]),
+        real("zeta_max", PARAMETER, "N.m/rad", "highest commanded stiffness, above zeta0",
+             _Z + U_MAX, valid=LAW_RANGES["zeta_max"]),
         real("mu", PARAMETER, "rad/(kg.m)", "Tikhonov damping of the inverse of the L_g terms, "
-             ">= 0", 1e-3),
-        real("switch_x1", PARAMETER, "m", "position of the switch to gait 2", 1.0),
-        real("switch_x2", PARAMETER, "m", "position of the switch back to gait 1", 5.5),
+             ">= 0", 1e-3, valid=LAW_RANGES["mu"]),
+        real("switch_x1", PARAMETER, "m", "position of the switch to gait 2", 1.0,
+             valid=SWITCH_X_RANGE),
+        real("switch_x2", PARAMETER, "m", "position of the switch back to gait 1, after "
+             "switch_x1", 5.5, valid=SWITCH_X_RANGE),
         *_gait_parameters(SLOW_GAIT, "gait1"),
         *_gait_parameters(FAST_GAIT, "gait2"),
-        integer("n_switches", PARAMETER, "0: gait 1 only; 1: gait 1 -> 2; 2: gait 1 -> 2 -> 1", 2),
-        integer("blend_steps", PARAMETER, "footfalls over which references are blended, >= 1", 5),
-        integer("blend_curve", PARAMETER, "blend weights: 0 linear, 1 smoothstep 3t^2 - 2t^3", 1),
-        integer("switch_method", PARAMETER, "0 blend over blend_steps footfalls, 1 abrupt", 0),
+        integer("n_switches", PARAMETER, "0: gait 1 only; 1: gait 1 -> 2; 2: gait 1 -> 2 -> 1", 2,
+                valid=N_SWITCHES_RANGE),
+        integer("blend_steps", PARAMETER, "footfalls over which references are blended, >= 1", 5,
+                valid=BLEND_STEPS_RANGE),
+        integer("blend_curve", PARAMETER, "blend weights: 0 linear, 1 smoothstep 3t^2 - 2t^3", 1,
+                valid=BLEND_CURVE_RANGE),
+        integer("switch_method", PARAMETER, "0 blend over blend_steps footfalls, 1 abrupt", 0,
+                valid=SWITCH_METHOD_RANGE),
         boolean("enabled", PARAMETER, "false: u = 0 (errors still reported)", True),
         *(real(name, INPUT, unit, text, 0.0) for name, unit, text in STIFFNESS_INPUTS),
         *(integer(name, INPUT, text, start) for name, text, start in STIFFNESS_INTEGER_INPUTS),
@@ -130,22 +152,21 @@ class StiffnessControllerComponent(SampledController):
     )
 
     def validate(self):
-        for name, valid in (("n_switches", (0, 1, 2)), ("blend_curve", (0, 1)),
-                            ("switch_method", (0, 1))):
-            if self[name] not in valid:
-                raise ComponentError(f"parameter {name} must be one of {valid}, got {self[name]!r}")
+        """The cross-parameter checks (each parameter's own Range is checked before)."""
+        if self["n_switches"] == 2:
+            check_relative("switch_x1", self["switch_x1"], None,
+                           ("switch_x2", self["switch_x2"]), open_high=True)
         self._law()
 
     def build(self):
         params = SslipParams.from_normalised(self["gait1_zeta"], self["beta0"], m=self["m"],
                                              lam1=self["lam1"], lam2=self["lam2"], g=self["g"])
-        refs = [gait_reference(self._gait("gait1"), params),
-                gait_reference(self._gait("gait2"), params)]
+        refs = [self._reference(tag, params) for tag in ("gait1", "gait2")]
         order = [refs[0], refs[1], refs[0]][:self["n_switches"] + 1]
         schedule = GaitSchedule(order, [self["switch_x1"], self["switch_x2"]][:self["n_switches"]],
                                 blend_steps=self["blend_steps"],
-                                method=("blend", "abrupt")[self["switch_method"]],
-                                curve=("linear", "smoothstep")[self["blend_curve"]])
+                                method=SWITCH_METHODS[self["switch_method"]],
+                                curve=BLEND_CURVES[self["blend_curve"]])
         self.controller = StiffnessController(self._law(), schedule, enabled=self["enabled"])
 
     def compute_initial_outputs(self):
@@ -175,6 +196,14 @@ class StiffnessControllerComponent(SampledController):
                          kv=self["kv"], zeta_min=self["zeta_min"], zeta_max=self["zeta_max"],
                          mu=self["mu"])
 
+    def _reference(self, tag: str, params: SslipParams) -> references.FourierReference:
+        """The reference of gait ``tag``; a gait that does not exist is a bad parameter."""
+        try:
+            return gait_reference(self._gait(tag), params)
+        except GaitNotFound as missing:
+            raise ParameterError(f"parameters {tag}_alpha0, {tag}_zeta, {tag}_froude (with "
+                                 f"beta0): {missing}") from None
+
     def _gait(self, tag) -> GaitSpec:
         return GaitSpec(self[f"{tag}_alpha0"], self[f"{tag}_zeta"], self["beta0"],
                         self[f"{tag}_froude"], self[f"{tag}_y0_guess"], tag)
@@ -182,17 +211,22 @@ class StiffnessControllerComponent(SampledController):
 
 # --- biped controller (Sec. VI) -----------------------------------------------------------------
 _D = BipedControlParams()
-BIPED_PARAMETERS = [
-    ("kp_hip", "N.m/rad", _D.kp_hip, "hip PD stiffness"),
-    ("kd_hip", "N.m.s/rad", _D.kd_hip, "hip PD damping"),
-    ("mu", "rad/(kg.m)", _D.mu, "Tikhonov damping of the stiffness law's inverse"),
-    ("eps", "m", _D.eps, "half-width of the height-control zone around VLO, eq. (17)"),
-    ("zeta0", "N.m/rad", _D.zeta0, "nominal knee stiffness (Table I)"),
+BIPED_PARAMETERS = [  # (name, unit, default, description, valid range)
+    ("kp_hip", "N.m/rad", _D.kp_hip, "hip PD stiffness", BIPED_CONTROL_RANGES["kp_hip"]),
+    ("kd_hip", "N.m.s/rad", _D.kd_hip, "hip PD damping", BIPED_CONTROL_RANGES["kd_hip"]),
+    ("mu", "rad/(kg.m)", _D.mu, "Tikhonov damping of the stiffness law's inverse",
+     BIPED_CONTROL_RANGES["mu"]),
+    ("eps", "m", _D.eps, "half-width of the height-control zone around VLO, eq. (17)",
+     BIPED_CONTROL_RANGES["eps"]),
+    ("zeta0", "N.m/rad", _D.zeta0, "nominal knee stiffness (Table I)",
+     BIPED_CONTROL_RANGES["zeta0"]),
     ("start_alpha_lo", "rad", PASSIVE_START.alpha_lo,
-     "start mid-swing: stance angle of attack at the swing leg's lift-off"),
+     "start mid-swing: stance angle of attack at the swing leg's lift-off",
+     START_RANGES["alpha_lo"]),
     ("start_theta_lo", "rad", PASSIVE_START.theta_lo,
-     "start mid-swing: swing-minus-stance hip angle at that lift-off"),
-    ("start_c_stance", "m", PASSIVE_START.x0, "start: the stance foot position")]
+     "start mid-swing: swing-minus-stance hip angle at that lift-off", START_RANGES["theta_lo"]),
+    ("start_c_stance", "m", PASSIVE_START.x0, "start: the stance foot position",
+     START_RANGES["c_stance"])]
 BIPED_COMMANDS = [  # (output, BipedControlOutput field, unit, description)
     ("zeta_cmd_left", "zeta_left", "N.m/rad", "commanded left knee stiffness"),
     ("zeta_cmd_right", "zeta_right", "N.m/rad", "commanded right knee stiffness"),
@@ -238,10 +272,12 @@ class BipedControllerComponent(SampledController):
                    "min-jerk hip swing and leg retraction, S-SLIP knee-stiffness law")
     default_stop_time = 16.0
     variables = (
-        *(real(name, PARAMETER, unit, text, value) for name, unit, value, text in BIPED_PARAMETERS),
+        *(real(name, PARAMETER, unit, text, value, valid=valid)
+          for name, unit, value, text, valid in BIPED_PARAMETERS),
         boolean("stiffness_control", PARAMETER,
                 "false: constant knee stiffness zeta0 (biped-passive)", True),
-        integer("hip_in_ds", PARAMETER, "hip in double support: 0 free (no torque), 1 hold", 1),
+        integer("hip_in_ds", PARAMETER, "hip in double support: 0 free (no torque), 1 hold", 1,
+                valid=HIP_IN_DS_RANGE),
         string("reference", PARAMETER, "gait reference of the stiffness law: JSON of a "
                "FourierReference; empty: the one vskwalk biped-passive writes with its "
                "defaults (shipped)", ""),
@@ -255,9 +291,8 @@ class BipedControllerComponent(SampledController):
     )
 
     def validate(self):
-        if self["hip_in_ds"] not in (0, 1):
-            raise ComponentError(f"parameter hip_in_ds must be 0 (free) or 1 (hold), "
-                                 f"got {self['hip_in_ds']!r}")
+        """The cross-parameter checks (each parameter's own Range is checked before) and the
+        reference."""
         self._params()
         self._reference()
 
@@ -291,11 +326,15 @@ class BipedControllerComponent(SampledController):
                                   hip_in_ds=HIP_DS_MODES[self["hip_in_ds"]])
 
     def _reference(self):
+        """The gait reference (None without stiffness control); ParameterError naming
+        ``reference`` if it is not one."""
         if not self["stiffness_control"]:
             return None
-        record = (json.loads(self["reference"]) if self["reference"] else
-                  json.loads(DEFAULT_BIPED_REFERENCE.read_text()))
-        return reference_from_record(record)
+        try:
+            return (reference_from_json(self["reference"]) if self["reference"] else
+                    read_reference_file(DEFAULT_BIPED_REFERENCE))
+        except ParameterError as error:
+            raise ParameterError(f"parameter reference: {error}") from None
 
 
 def _slots(component, names) -> slice:

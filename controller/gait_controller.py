@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from itertools import pairwise
 
 from plant.codes import LEFT, PHASE_DS, PHASE_SS
+from plant.component import FINITE, Range, one_of
 
 from .plain_state import PlainState
 from .references import FourierReference, blend
@@ -28,6 +29,13 @@ from .stiffness_law import REGIME_OFF, LawParams, law_inputs_on_reference
 
 SWITCH_METHODS = ("blend", "abrupt")
 BLEND_CURVES = ("linear", "smoothstep")
+# Valid ranges of a schedule: switch positions (also increasing), footfalls of a blend, and
+# a method and a curve as their index in SWITCH_METHODS / BLEND_CURVES (the controller's
+# Integer parameters)
+SWITCH_X_RANGE = FINITE
+BLEND_STEPS_RANGE = Range(1)
+SWITCH_METHOD_RANGE = one_of(*range(len(SWITCH_METHODS)), labels=SWITCH_METHODS)
+BLEND_CURVE_RANGE = one_of(*range(len(BLEND_CURVES)), labels=BLEND_CURVES)
 
 
 @dataclass(frozen=True)
@@ -50,12 +58,13 @@ class GaitSchedule:
         if len(self.switch_x) != len(self.references) - 1:
             raise ValueError(f"switch_x needs {len(self.references) - 1} positions for "
                              f"{len(self.references)} references, got {len(self.switch_x)}")
+        for i, x in enumerate(self.switch_x):
+            SWITCH_X_RANGE.check(f"switch_x[{i}]", x)
         if any(b <= a for a, b in zip(self.switch_x, self.switch_x[1:])):
             raise ValueError(f"switch_x must increase, got {list(self.switch_x)}")
         if self.method not in SWITCH_METHODS:
             raise ValueError(f"switch method must be one of {SWITCH_METHODS}, got {self.method!r}")
-        if self.blend_steps < 1:
-            raise ValueError(f"blend_steps must be >= 1, got {self.blend_steps}")
+        BLEND_STEPS_RANGE.check("blend_steps", self.blend_steps)
         if self.curve not in BLEND_CURVES:
             raise ValueError(f"blend curve must be one of {BLEND_CURVES}, got {self.curve!r}")
         refs = self.references

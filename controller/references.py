@@ -23,9 +23,10 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from plant._jit import COMPILED, njit
+from plant.component import FINITE, NON_NEGATIVE, POSITIVE, ParameterError
 from plant.gaits import GaitSystem, find_gaits
 from plant.normalise import NaturalGait
-from plant.params import SslipParams, check_positive
+from plant.params import ALPHA0_RANGE, SslipParams, check_positive
 from plant.sslip import SslipSimulator
 
 FIT_SAMPLES = 1200
@@ -59,6 +60,10 @@ REF_STEP_LENGTH, REF_PHASE_ORIGIN, REF_OMEGA, REF_CLAMP_PHASE = 0, 1, 2, 3
 REF_V_JUMP, REF_V_JUMP_PHASE, REF_V_JUMP_WIDTH = 4, 5, 6
 REF_MEANS = 7                      # a0 of y*, a0 of ẋ*
 REF_HARMONICS = REF_MEANS + 2      # first of the 4 K harmonic coefficients
+
+# Valid ranges of a FourierReference's numbers (its coefficients are finite)
+REFERENCE_RANGES = {"step_length": POSITIVE, "alpha0": ALPHA0_RANGE, "L0": POSITIVE,
+                    "v_jump": FINITE, "v_jump_phase": FINITE, "v_jump_width": NON_NEGATIVE}
 
 
 @dataclass(frozen=True)
@@ -101,10 +106,18 @@ class FourierReference:
 
     def __post_init__(self):
         y_coef, v_coef = _read_only(self.y_coef), _read_only(self.v_coef)
-        if len(y_coef) != len(v_coef) or len(y_coef) % 2 != 1:
-            raise ValueError(f"reference {self.name!r}: y_coef and v_coef must both hold "
-                             f"[a0, a1, b1, ...] (odd, equal lengths), got {len(y_coef)} "
-                             f"and {len(v_coef)}")
+        if y_coef.ndim != 1 or v_coef.ndim != 1 or len(y_coef) != len(v_coef) \
+                or len(y_coef) % 2 != 1:
+            raise ParameterError(f"reference {self.name!r}: y_coef and v_coef must both hold "
+                                 f"[a0, a1, b1, ...] (odd, equal lengths), got {len(y_coef)} "
+                                 f"and {len(v_coef)}")
+        what = f"reference {self.name!r}:" if self.name else "reference"
+        for name, coef in (("y_coef", y_coef), ("v_coef", v_coef)):
+            if not np.all(np.isfinite(coef)):
+                bad = int(np.flatnonzero(~np.isfinite(coef))[0])
+                raise ParameterError(f"{what} {name}[{bad}] = {float(coef[bad])!r} is not finite")
+        for name, valid in REFERENCE_RANGES.items():
+            valid.check(name, getattr(self, name), what=what)
         header = [self.step_length, -self.L0 * math.cos(self.alpha0),
                   2.0 * math.pi / self.step_length, float(self.clamp_phase), self.v_jump,
                   self.v_jump_phase, self.v_jump_width, y_coef[0], v_coef[0]]
@@ -361,13 +374,59 @@ def load_or_fit(spec: GaitSpec, params: SslipParams, store_path: Path) -> Fourie
 
 
 def reference_from_record(record: dict) -> FourierReference:
-    """Inverse of :func:`reference_record`."""
+    """Inverse of :func:`reference_record`; ParameterError naming the key when ``record`` is
+    not one (a key missing, a coefficient list not numbers, a value out of its range)."""
+    if not isinstance(record, dict):
+        raise ParameterError(f"a reference is a JSON object with keys {list(_RECORD_KEYS)}, "
+                             f"got a {type(record).__name__}")
+    missing = [key for key in _RECORD_KEYS if key not in record]
+    if missing:
+        raise ParameterError(f"the reference has no {', '.join(missing)}")
+    for key in ("y_coef", "v_coef"):
+        value = record[key]
+        if not isinstance(value, list) or not all(
+                isinstance(c, (int, float)) and not isinstance(c, bool) for c in value):
+            raise ParameterError(f"reference {key} must be a list of numbers, got "
+                                 f"{json.dumps(value)[:60]}")
     return FourierReference(np.array(record["y_coef"], float), np.array(record["v_coef"], float),
                             record["step_length"], record["alpha0"], record["L0"],
-                            record.get("y_fit_error", math.nan),
-                            record.get("v_fit_error", math.nan), record.get("name", ""),
+                            _or_nan(record.get("y_fit_error")),
+                            _or_nan(record.get("v_fit_error")), record.get("name", ""),
                             record.get("v_jump", 0.0), record.get("v_jump_phase", 0.0),
                             record.get("v_jump_width", 0.0), record.get("clamp_phase", False))
+
+
+_RECORD_KEYS = ("y_coef", "v_coef", "step_length", "alpha0", "L0")   # the required ones
+
+
+def _or_nan(value) -> float:
+    """A fit error as strict JSON stores it: null (or absent) for none."""
+    return math.nan if value is None else value
+
+
+def reference_from_json(text: str) -> FourierReference:
+    """A reference from the JSON text of :func:`reference_record` (ParameterError if it is
+    not valid JSON or not a reference)."""
+    try:
+        record = json.loads(text)
+    except ValueError as error:
+        raise ParameterError(f"not valid JSON: {error}") from None
+    return reference_from_record(record)
+
+
+def read_reference_file(path) -> FourierReference:
+    """The reference a reference.json holds (``vskwalk biped-passive`` writes one);
+    ParameterError saying why it cannot be read or is not a reference."""
+    path = Path(path)
+    if path.is_dir():
+        raise ParameterError("is a folder, not a reference file")
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise ParameterError(f"cannot be read: {error.strerror or error}") from None
+    except UnicodeDecodeError:
+        raise ParameterError("is not a text file") from None
+    return reference_from_json(text)
 
 
 def reference_record(ref: FourierReference) -> dict:

@@ -32,12 +32,21 @@ import math
 from dataclasses import dataclass, field, fields
 
 from plant._jit import njit
+from plant.component import NON_NEGATIVE, POSITIVE
 from plant.ideal_actuator import U_MAX, ZETA_MIN_FRACTION
-from plant.params import check_finite, check_positive
+from plant.params import SSLIP_RANGES, check_relative
 
 from .references import fourier_values, kernel_vector
 
 REGIME_OFF, REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE = 0, 1, 2, 3
+
+# Valid ranges of LawParams: the model's constants are the S-SLIP's (plant.params); the gains,
+# the zone half-width ε (eq. 17) and the damping μ >= 0; the stiffness bounds given are >= 0
+# and also satisfy zeta_min < zeta0 < zeta_max (checked by LawParams).
+LAW_RANGES = {**{name: SSLIP_RANGES[name] for name in ("m", "g", "lam1", "lam2", "beta0",
+                                                        "zeta0")},
+              "eps": NON_NEGATIVE, "kp": NON_NEGATIVE, "kd": NON_NEGATIVE, "kv": NON_NEGATIVE,
+              "mu": NON_NEGATIVE, "zeta_min": NON_NEGATIVE, "zeta_max": POSITIVE}
 
 # Layout of LawParams.kernel_data, the law's constants as one float vector for the kernels.
 (LAW_M, LAW_G, LAW_LAM_SQUARES, LAW_TWO_LAM_PRODUCT, LAW_LAM_PRODUCT, LAW_BETA0, LAW_ZETA0,
@@ -67,14 +76,11 @@ class LawParams:
     kernel_data: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        for name in ("m", "g", "lam1", "lam2", "zeta0"):
-            check_positive(name, getattr(self, name))
-        for name in ("eps", "kp", "kd", "kv", "mu"):
-            if check_finite(name, getattr(self, name)) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not self.u_min < 0 < self.u_max:
-            raise ValueError(f"stiffness bounds must satisfy zeta_min < zeta0 < zeta_max, got "
-                             f"[{self.lower}, {self.upper}] with zeta0 = {self.zeta0}")
+        for name, valid in LAW_RANGES.items():
+            if getattr(self, name) is not None:     # (zeta_min, zeta_max: None, the default)
+                valid.check(name, getattr(self, name))
+        check_relative("zeta_min", self.lower, 0.0, ("zeta0", self.zeta0), open_high=True)
+        check_relative("zeta_max", self.upper, ("zeta0", self.zeta0), None, open_low=True)
         lam1, lam2 = self.lam1, self.lam2
         object.__setattr__(self, "kernel_data", kernel_vector([
             self.m, self.g, lam1 ** 2 + lam2 ** 2, 2 * lam1 * lam2, lam1 * lam2, self.beta0,

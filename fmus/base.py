@@ -237,6 +237,7 @@ class ComponentSlave(Fmi2Slave):
         finally:
             self.component = working
         self._insert_unit_definitions(root)
+        self._declare_ranges(root)
         self._insert_vendor_annotations(root)
         self._complete_model_structure(root)
         _make_header_reproducible(root)
@@ -252,6 +253,19 @@ class ComponentSlave(Fmi2Slave):
                 SubElement(unit_element, "BaseUnit", {k: str(e) for k, e in exponents.items()})
         position = list(root).index(root.find("CoSimulation")) + 1
         root.insert(position, definitions)
+
+    def _declare_ranges(self, root: Element):
+        """``min``/``max`` of each parameter from its declared Range (FMI bounds are
+        inclusive: an open end is stated as its bound; the FMU's own check refuses it)."""
+        scalars = root.find("ModelVariables").findall("ScalarVariable")
+        for scalar, variable in zip(scalars, self.component_class.variables):
+            if variable.valid is None or variable.type not in (REAL, INTEGER):
+                continue
+            element = scalar.find(variable.type)
+            for attribute, bound in zip(("min", "max"), variable.valid.bounds()):
+                if bound is not None:
+                    element.set(attribute, repr(float(bound)) if variable.type == REAL
+                                else str(int(bound)))
 
     def _insert_vendor_annotations(self, root: Element):
         """``<Tool name="vskwalk"><HoldsOutputs/></Tool>`` for a sampled-data component: its

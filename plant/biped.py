@@ -61,11 +61,16 @@ from .biped_model import (
     leg_length,
 )
 from .dop853 import integrate, rhs_workspace, workspace
-from .params import ParameterError, check_finite, check_positive
+from .component import NON_NEGATIVE, POSITIVE
+from .params import ParameterError, check_finite, check_relative
 
 # "DOP853": the compiled integrator of plant/dop853.py; "scipy-DOP853": scipy's solver
 # stepped directly (no contact-change location), the reference it is checked against
 METHODS = ("DOP853", "scipy-DOP853")
+# Valid ranges of the simulator's settings and of the standing start (feet_apart is also
+# below twice the leg length, checked by standing_state)
+SOLVER_RANGES = {"rtol": POSITIVE, "atol": POSITIVE, "max_step": POSITIVE}
+STANDING_RANGES = {"feet_apart": NON_NEGATIVE, "drop": NON_NEGATIVE}
 
 # --- outputs -----------------------------------------------------------------------------
 # (name, kind, per leg): a per-leg entry is two outputs, name_left then name_right
@@ -183,19 +188,13 @@ def standing_state(params: BipedParams, feet_apart: float = 0.3, drop: float = 0
     """State (q, q̇, z) of the robot at rest with both knees at ``beta`` (default β0), the
     right foot ``feet_apart``/2 in front of and the left foot as far behind the hip at x,
     the feet ``drop`` above the ground (0: touching it). Returns an array of size 14."""
-    d = check_finite("feet_apart", feet_apart)
-    drop = check_finite("drop", drop)
-    if drop < 0.0:
-        raise ParameterError(f"drop must be >= 0 m, got {drop!r}")
-    beta = params.beta0 if beta is None else check_finite("beta", beta)
-    if not params.beta_min <= beta <= params.beta_max:
-        raise ParameterError(f"beta must lie in [beta_min, beta_max] = [{params.beta_min:g}, "
-                             f"{params.beta_max:g}] rad, got {beta!r}")
+    d = float(STANDING_RANGES["feet_apart"].check("feet_apart", feet_apart))
+    drop = float(STANDING_RANGES["drop"].check("drop", drop))
+    beta = params.beta0 if beta is None else check_relative(
+        "beta", beta, ("beta_min", params.beta_min), ("beta_max", params.beta_max))
     lam1, lam2 = params.lam1, params.lam2
     L = leg_length(beta, lam1, lam2)
-    if not 0.0 <= d < 2.0 * L:
-        raise ParameterError(f"feet_apart must lie in [0, {2 * L:.6g}) m (twice the leg "
-                             f"length at beta), got {feet_apart!r}")
+    check_relative("feet_apart", feet_apart, 0.0, ("2 L(beta)", 2.0 * L), open_high=True)
     h = math.sqrt(L * L - 0.25 * d * d)
     # angle between thigh and virtual leg at the hip (knee in front of the hip-foot line)
     gamma = math.acos(max(-1.0, min(1.0, (lam1 * lam1 + L * L - lam2 * lam2) / (2 * lam1 * L))))
@@ -237,9 +236,9 @@ class BipedSimulator:
         if method not in METHODS:
             raise ParameterError(f"method must be one of {list(METHODS)}, got {method!r}")
         self.method = method
-        self.rtol = check_positive("rtol", rtol)
-        self.atol = check_positive("atol", atol)
-        self.max_step = check_positive("max_step", max_step, "s")
+        self.rtol, self.atol, self.max_step = (
+            float(SOLVER_RANGES[name].check(name, value))
+            for name, value in (("rtol", rtol), ("atol", atol), ("max_step", max_step)))
         state = np.asarray(state, dtype=np.float64)
         if state.shape != (NS,):
             raise ParameterError(f"state must have {NS} entries (q, dq, z_l, z_r), got "

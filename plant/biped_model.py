@@ -40,7 +40,8 @@ from .contact import (
     stick_spring,
 )
 from .dc_motor import MOTOR_SIZE, DcMotorParams, motor_output
-from .params import G_EARTH, ParameterError, check_finite, check_positive
+from .component import NON_NEGATIVE, POSITIVE, between
+from .params import G_EARTH, ParameterError, check_relative
 
 NQ = 6
 NS = 2 * NQ + 2           # q, dq, z_l, z_r
@@ -70,6 +71,22 @@ H_STEP = H_U + NU        # the integrator's size for the first step of the next 
 H_STEP_LATER = H_STEP + 1    # and for the steps after it (plant/dop853.py)
 H_EVENT = H_STEP_LATER + 1   # time of the last contact change located by the latest advance, or NaN
 HS_SIZE = H_EVENT + 1
+
+
+# Valid ranges of BipedParams (SI, rad); besides them 0 < beta_min < beta0 < beta_max,
+# upper_com in [0, lam1] and lower_com in [0, lam2] (checked by BipedParams).
+KNEE_ANGLE_RANGE = between(0.0, 2.0 * math.pi, True, True)   # interior knee angle, (0, 2 pi)
+BIPED_RANGES = {
+    "m_upper_left": POSITIVE, "m_upper_right": POSITIVE, "m_lower": POSITIVE,
+    "lam1": POSITIVE, "lam2": POSITIVE, "g": POSITIVE,
+    "upper_hip_fraction": between(0.0, 1.0, open_high=True),
+    "zeta0": POSITIVE, "beta0": KNEE_ANGLE_RANGE, "beta_min": KNEE_ANGLE_RANGE,
+    "beta_max": between(0.0, 2.0 * math.pi, open_low=True),
+    "k_stop": POSITIVE, "d_stop": NON_NEGATIVE, "b_knee": NON_NEGATIVE, "b_hip": NON_NEGATIVE,
+    "y_fall": POSITIVE}
+# the inertias (given, or derived from the masses) about the COMs
+INERTIA_RANGES = {"J_upper_left": NON_NEGATIVE, "J_upper_right": NON_NEGATIVE,
+                  "J_lower": NON_NEGATIVE}
 
 
 def _rod_with_hip_mass(m: float, length: float, hip_fraction: float) -> tuple[float, float]:
@@ -119,23 +136,12 @@ class BipedParams:
     pin_hip: bool = False                     # hold (x, y) fixed (tests)
 
     def __post_init__(self):
-        for name, unit in (("m_upper_left", "kg"), ("m_upper_right", "kg"), ("m_lower", "kg"),
-                           ("lam1", "m"), ("lam2", "m"), ("g", "m/s^2"), ("zeta0", "N m/rad"),
-                           ("k_stop", "N m/rad"), ("y_fall", "m")):
-            check_positive(name, getattr(self, name), unit)
-        f = check_finite("upper_hip_fraction", self.upper_hip_fraction)
-        if not 0.0 <= f < 1.0:
-            raise ParameterError(f"upper_hip_fraction must lie in [0, 1), got {f!r}")
-        for name in ("d_stop", "b_knee", "b_hip"):
-            if check_finite(name, getattr(self, name)) < 0.0:
-                raise ParameterError(f"{name} must be >= 0, got {getattr(self, name)!r}")
-        b0 = check_finite("beta0", self.beta0)
-        lo = check_finite("beta_min", self.beta_min)
-        hi = check_finite("beta_max", self.beta_max)
-        if not 0.0 < lo < b0 < hi <= 2.0 * math.pi:
-            raise ParameterError(
-                "knee angles must satisfy 0 < beta_min < beta0 < beta_max <= 2 pi rad, got "
-                f"beta_min = {lo!r}, beta0 = {b0!r}, beta_max = {hi!r}")
+        for name, valid in BIPED_RANGES.items():
+            valid.check(name, getattr(self, name))
+        check_relative("beta_min", self.beta_min, 0.0, ("beta0", self.beta0), True, True)
+        check_relative("beta_max", self.beta_max, ("beta0", self.beta0), 2.0 * math.pi,
+                       open_low=True)
+        f = float(self.upper_hip_fraction)
         com_u, ju_l = _rod_with_hip_mass(self.m_upper_left, self.lam1, f)
         _, ju_r = _rod_with_hip_mass(self.m_upper_right, self.lam1, f)
         defaults = {"upper_com": com_u, "J_upper_left": ju_l, "J_upper_right": ju_r,
@@ -143,15 +149,10 @@ class BipedParams:
         for name, value in defaults.items():
             if getattr(self, name) is None:
                 object.__setattr__(self, name, value)
-        for name in ("J_upper_left", "J_upper_right", "J_lower"):
-            if check_finite(name, getattr(self, name)) < 0.0:
-                raise ParameterError(f"{name} must be >= 0 kg m^2, got {getattr(self, name)!r}")
-        c1 = check_finite("upper_com", self.upper_com)
-        if not 0.0 <= c1 <= self.lam1:
-            raise ParameterError(f"upper_com must lie in [0, lam1 = {self.lam1:g}] m, got {c1!r}")
-        c2 = check_finite("lower_com", self.lower_com)
-        if not 0.0 <= c2 <= self.lam2:
-            raise ParameterError(f"lower_com must lie in [0, lam2 = {self.lam2:g}] m, got {c2!r}")
+        for name, valid in INERTIA_RANGES.items():
+            valid.check(name, getattr(self, name))
+        check_relative("upper_com", self.upper_com, 0.0, ("lam1", self.lam1))
+        check_relative("lower_com", self.lower_com, 0.0, ("lam2", self.lam2))
         if not isinstance(self.contact, ContactParams):
             raise ParameterError("contact must be a ContactParams")
         if not isinstance(self.motor, DcMotorParams):

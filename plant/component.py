@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import copy
 import math
+import numbers
 from operator import itemgetter
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
@@ -44,6 +45,84 @@ _CONVERT = {REAL: float, INTEGER: int, BOOLEAN: bool, STRING: str}
 _FRESH, _INPUTS_CHANGED, _STEPPED = 0, 1, 2
 
 
+class ComponentError(RuntimeError):
+    """A component cannot go on (bad parameter, bad input, failed model): the message names
+    the variable or the cause."""
+
+
+class ParameterError(ComponentError, ValueError):
+    """A parameter or setting outside its valid range; the message names both."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """The valid values of a number, declared once beside the parameter it belongs to and
+    used by the model's own check, the CLI flag, the system loader and the FMU's min/max.
+
+    Between ``low`` and ``high`` (None: unbounded), each end included unless
+    ``open_low``/``open_high``; or, with ``choices``, one of those values (an enumeration,
+    ``labels`` saying what each means). Always finite.
+    """
+
+    low: Optional[float] = None
+    high: Optional[float] = None
+    open_low: bool = False
+    open_high: bool = False
+    choices: Optional[tuple] = None
+    labels: Optional[tuple[str, ...]] = None
+
+    def contains(self, value) -> bool:
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            return False
+        if self.choices is not None:
+            return value in self.choices
+        if not math.isfinite(value):
+            return False
+        if self.low is not None and (value < self.low or (self.open_low and value == self.low)):
+            return False
+        return self.high is None or not (value > self.high
+                                          or (self.open_high and value == self.high))
+
+    @property
+    def text(self) -> str:
+        """The range as a message states it: ``(0, inf)``, ``[0, 1]``, ``{0 (ideal), 1}``."""
+        if self.choices is not None:
+            labels = self.labels or ("",) * len(self.choices)
+            return "{" + ", ".join(f"{c!r} ({label})" if label else repr(c)
+                                   for c, label in zip(self.choices, labels)) + "}"
+        low = "-inf" if self.low is None else f"{self.low:g}"
+        high = "inf" if self.high is None else f"{self.high:g}"
+        return (f"{'(' if self.open_low or self.low is None else '['}{low}, "
+                f"{high}{')' if self.open_high or self.high is None else ']'}")
+
+    def check(self, name: str, value, what: str = "parameter"):
+        """``value`` if it lies in the range, else ParameterError naming ``what name``, the
+        value and the range."""
+        if not self.contains(value):
+            raise ParameterError(f"{what + ' ' if what else ''}{name} = {value!r} is outside "
+                                 f"its valid range {self.text}")
+        return value
+
+    def bounds(self) -> tuple[Optional[float], Optional[float]]:
+        """(min, max) as FMI declares them (inclusive; None where unbounded)."""
+        if self.choices is not None:
+            return min(self.choices), max(self.choices)
+        return self.low, self.high
+
+
+POSITIVE = Range(0.0, open_low=True)
+NON_NEGATIVE = Range(0.0)
+FINITE = Range()
+
+
+def between(low: float, high: float, open_low: bool = False, open_high: bool = False) -> Range:
+    return Range(low, high, open_low, open_high)
+
+
+def one_of(*choices, labels: Optional[tuple[str, ...]] = None) -> Range:
+    return Range(choices=tuple(choices), labels=labels)
+
+
 @dataclass(frozen=True)
 class Variable:
     """One variable of a component.
@@ -51,7 +130,8 @@ class Variable:
     ``start`` is the default of a parameter or input; an output with a ``start`` holds that
     value until it is first computed (FMI ``initial="exact"``), one without is computed at
     initialisation (``initial="calculated"``). ``depends_on`` lists the inputs an output
-    depends on directly (its feedthrough); ``None`` means all inputs.
+    depends on directly (its feedthrough); ``None`` means all inputs. ``valid`` is the
+    :class:`Range` of a parameter (checked at initialisation, the FMU's min/max).
     """
 
     name: str
@@ -61,6 +141,7 @@ class Variable:
     unit: str = "1"
     start: Any = None
     depends_on: Optional[tuple[str, ...]] = ()
+    valid: Optional[Range] = None
 
     def __post_init__(self):
         if self.type not in TYPES:
@@ -72,16 +153,19 @@ class Variable:
             raise ValueError(f"variable {self.name!r} needs a description")
         if self.causality != OUTPUT and self.start is None:
             raise ValueError(f"{self.causality} {self.name!r} needs a start value")
+        if self.valid is not None and not self.valid.contains(self.start):
+            raise ValueError(f"{self.name!r}: start value {self.start!r} is outside its own "
+                             f"valid range {self.valid.text}")
 
 
-def real(name, causality, unit, description, start=None, depends_on=()) -> Variable:
+def real(name, causality, unit, description, start=None, depends_on=(), valid=None) -> Variable:
     return Variable(name, REAL, causality, description, unit,
-                    None if start is None else float(start), _deps(depends_on))
+                    None if start is None else float(start), _deps(depends_on), valid)
 
 
-def integer(name, causality, description, start=None, depends_on=()) -> Variable:
+def integer(name, causality, description, start=None, depends_on=(), valid=None) -> Variable:
     return Variable(name, INTEGER, causality, description, "1",
-                    None if start is None else int(start), _deps(depends_on))
+                    None if start is None else int(start), _deps(depends_on), valid)
 
 
 def boolean(name, causality, description, start=None, depends_on=()) -> Variable:
@@ -95,11 +179,6 @@ def string(name, causality, description, start=None) -> Variable:
 
 def _deps(depends_on):
     return None if depends_on is None else tuple(depends_on)
-
-
-class ComponentError(RuntimeError):
-    """A component cannot go on (bad parameter, bad input, failed model): the message names
-    the variable or the cause."""
 
 
 class Component:
@@ -131,6 +210,7 @@ class Component:
                          for t in TYPES}
         cls._gettable = {t: frozenset(i for i, v in enumerate(cls.variables) if v.type == t)
                          for t in TYPES}
+        cls._ranged = tuple((i, v) for i, v in enumerate(cls.variables) if v.valid is not None)
         cls._real_input_indices = tuple(i for i, v in enumerate(cls.variables)
                                         if v.causality == INPUT and v.type == REAL)
         # the Real inputs as a list in one C call (itemgetter of one index gives the value)
@@ -147,6 +227,14 @@ class Component:
         self._pending = _STEPPED
         self._awaiting_inputs = False
         self._logger = None
+
+    @classmethod
+    def range_of(cls, name: str) -> Range:
+        """The declared valid Range of the parameter ``name``."""
+        valid = cls.variables[cls.index[name]].valid
+        if valid is None:
+            raise LookupError(f"{cls.model_name}.{name} declares no valid range")
+        return valid
 
     # ------------------------------------------------------------------ values by name
     def __getitem__(self, name: str):
@@ -197,6 +285,7 @@ class Component:
 
     def initialize(self) -> None:
         """Validate every parameter, build the model, compute the outputs."""
+        self.check_ranges()
         self.validate()
         self.build()
         self.initialized = True
@@ -229,6 +318,11 @@ class Component:
         values, self.time, self.initialized, self._pending, self._awaiting_inputs, model = state
         self.values[:] = values
         self.restore_model_state(model)
+
+    def check_ranges(self) -> None:
+        """ParameterError for the first parameter outside its declared :class:`Range`."""
+        for i, variable in self._ranged:
+            variable.valid.check(variable.name, self.values[i])
 
     # ------------------------------------------------------------------ hooks
     def validate(self) -> None:

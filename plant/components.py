@@ -15,16 +15,20 @@ from operator import itemgetter
 import numpy as np
 
 from .biped import OUTPUTS as BIPED_OUTPUTS
-from .biped import BipedSimulator, standing_state
-from .biped_model import BipedParams
+from .biped import SOLVER_RANGES as BIPED_SOLVER_RANGES
+from .biped import STANDING_RANGES, BipedSimulator, standing_state
+from .biped_model import BIPED_RANGES, NS, BipedParams
 from .component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Component,
-                        ComponentError, boolean, integer, real, string)
-from .contact import ContactParams
-from .dc_motor import DcMotorParams
+                        ComponentError, ParameterError, boolean, integer, one_of, real, string)
+from .contact import CONTACT_RANGES, ContactParams
+from .dc_motor import MOTOR_RANGES, DcMotorParams
 from .codes import LEGS, PHASE_FALLEN
-from .ideal_actuator import IdealActuatorParams, IdealKneeActuator, clip_stiffness
-from .params import PAPER_SSLIP, SLOW_GAIT_START, SslipParams, check_alpha0, check_positive
-from .sslip import SslipSimulator
+from .ideal_actuator import (IDEAL_ACTUATOR_RANGES, IdealActuatorParams, IdealKneeActuator,
+                             clip_stiffness)
+from .params import (ALPHA0_RANGE, PAPER_SSLIP, SLOW_GAIT_START, SSLIP_RANGES, VLO_START_RANGES,
+                     SslipParams)
+from .sslip import SOLVER_RANGES as SSLIP_SOLVER_RANGES
+from .sslip import STANCE_LEG_RANGE, SslipSimulator
 from .sslip_kernel import OUTPUT_NAMES
 from .vsa import (E_EL1, E_EL2, E_PORT1, E_PORT2, PARAMETER_INFO, VsaKneeActuator, VsaParams,
                   lever_stiffness, pivot_for_stiffness)
@@ -81,25 +85,34 @@ class SslipPlantComponent(Component):
                    "knee springs (Roozing & Carloni, Sec. II)")
     default_stop_time = 5.0
     variables = (
-        real("m", PARAMETER, "kg", "hip mass, > 0", _S.m),
-        real("lam1", PARAMETER, "m", "upper leg segment length lambda1, > 0", _S.lam1),
-        real("lam2", PARAMETER, "m", "lower leg segment length lambda2, > 0", _S.lam2),
+        real("m", PARAMETER, "kg", "hip mass, > 0", _S.m, valid=SSLIP_RANGES["m"]),
+        real("lam1", PARAMETER, "m", "upper leg segment length lambda1, > 0", _S.lam1,
+             valid=SSLIP_RANGES["lam1"]),
+        real("lam2", PARAMETER, "m", "lower leg segment length lambda2, > 0", _S.lam2,
+             valid=SSLIP_RANGES["lam2"]),
         real("beta0", PARAMETER, "rad", "knee rest angle beta0 in (0, pi); sets L0 by eq. (1)",
-             _S.beta0),
-        real("g", PARAMETER, "m/s2", "gravitational acceleration, > 0", _S.g),
-        real("beta_fall", PARAMETER, "rad", "knee angle of a loaded leg counted as a fall",
-             _S.beta_fall),
-        real("x0", PARAMETER, "m", "initial hip position at VLO (stance foot under the hip)", 0.0),
-        real("y0", PARAMETER, "m", "initial hip height at VLO, in (0, L0]", SLOW_GAIT_START.y0),
-        real("vx0", PARAMETER, "m/s", "initial forward velocity at VLO", SLOW_GAIT_START.vx0),
-        real("vy0", PARAMETER, "m/s", "initial vertical velocity at VLO", SLOW_GAIT_START.vy0),
+             _S.beta0, valid=SSLIP_RANGES["beta0"]),
+        real("g", PARAMETER, "m/s2", "gravitational acceleration, > 0", _S.g,
+             valid=SSLIP_RANGES["g"]),
+        real("beta_fall", PARAMETER, "rad", "knee angle of a loaded leg counted as a fall, "
+             "in (0, beta0)", _S.beta_fall, valid=SSLIP_RANGES["beta_fall"]),
+        real("x0", PARAMETER, "m", "initial hip position at VLO (stance foot under the hip)", 0.0,
+             valid=VLO_START_RANGES["x0"]),
+        real("y0", PARAMETER, "m", "initial hip height at VLO, in (0, L0]", SLOW_GAIT_START.y0,
+             valid=VLO_START_RANGES["y0"]),
+        real("vx0", PARAMETER, "m/s", "initial forward velocity at VLO", SLOW_GAIT_START.vx0,
+             valid=VLO_START_RANGES["vx0"]),
+        real("vy0", PARAMETER, "m/s", "initial vertical velocity at VLO", SLOW_GAIT_START.vy0,
+             valid=VLO_START_RANGES["vy0"]),
         real("alpha0_init", PARAMETER, "rad",
-             "angle of attack of the first touch-down, (0, pi/2)", SLOW_GAIT_START.alpha0),
+             "angle of attack of the first touch-down, (0, pi/2)", SLOW_GAIT_START.alpha0,
+             valid=ALPHA0_RANGE),
         real("rtol", PARAMETER, "1", "relative tolerance of the internal DOP853 integrator, > 0",
-             1e-10),
+             1e-10, valid=SSLIP_SOLVER_RANGES["rtol"]),
         real("atol", PARAMETER, "1", "absolute tolerance of the internal DOP853 integrator, > 0",
-             1e-12),
-        integer("stance_leg0", PARAMETER, "initial stance leg: 0 left, 1 right", 0),
+             1e-12, valid=SSLIP_SOLVER_RANGES["atol"]),
+        integer("stance_leg0", PARAMETER, "initial stance leg: 0 left, 1 right", 0,
+                valid=STANCE_LEG_RANGE),
         *(real(f"zeta_{leg}", INPUT, "N.m/rad",
                f"actual {leg} knee stiffness zeta0 + u, > 0 (Sec. III)", _S.zeta0)
           for leg in LEGS),
@@ -118,12 +131,7 @@ class SslipPlantComponent(Component):
         self.sim = None
 
     def validate(self):
-        if self["stance_leg0"] not in (0, 1):
-            raise ComponentError(f"parameter stance_leg0 must be 0 (left) or 1 (right), "
-                                 f"got {self['stance_leg0']!r}")
-        check_alpha0(self["alpha0_init"])
-        check_positive("rtol", self["rtol"])
-        check_positive("atol", self["atol"])
+        """The cross-parameter checks (each parameter's own Range is checked before)."""
         self._params()
 
     def build(self):
@@ -223,6 +231,7 @@ _SSLIP_ZETA_L, _SSLIP_ZETA_R, _SSLIP_ALPHA0_NEXT, _SSLIP_EVENT_TIME = (
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------
 MODE_IDEAL = 0
 MODE_VSAUT2 = 1  # the vsaUT-II model of Sec. V (plant/vsa.py)
+MODE_RANGE = one_of(MODE_IDEAL, MODE_VSAUT2, labels=("ideal", "vsaUT-II"))
 VSA_PREFIX = "vsa_"  # parameter vsa_<name> <-> VsaParams.<name>
 _I = IdealActuatorParams()
 _V = VsaParams()
@@ -279,18 +288,20 @@ class KneeActuatorComponent(Component):
     default_stop_time = 10.0
     variables = (
         real("zeta0", PARAMETER, "N.m/rad", "nominal knee stiffness zeta0 (zeta_i = zeta0 + u_i)",
-             _I.zeta0),
+             _I.zeta0, valid=IDEAL_ACTUATOR_RANGES["zeta0"]),
         real("zeta_min", PARAMETER, "N.m/rad",
-             "lowest realisable stiffness, 0 <= zeta_min <= zeta_max", _I.zeta_min),
+             "lowest realisable stiffness, 0 <= zeta_min <= zeta_max", _I.zeta_min,
+             valid=IDEAL_ACTUATOR_RANGES["zeta_min"]),
         real("zeta_max", PARAMETER, "N.m/rad", "highest realisable stiffness, finite",
-             _I.zeta_max),
+             _I.zeta_max, valid=IDEAL_ACTUATOR_RANGES["zeta_max"]),
         real("tau", PARAMETER, "s", "time constant of the first-order lag; 0 = ideal (direct "
-             "feedthrough)", _I.tau),
+             "feedthrough)", _I.tau, valid=IDEAL_ACTUATOR_RANGES["tau"]),
         integer("mode", PARAMETER, "actuator model: 0 ideal (Sec. III); 1 vsaUT-II lumped model "
                 "(Sec. V; zeta0, zeta_min, zeta_max and tau unused, parameters vsa_* used)",
-                MODE_IDEAL),
+                MODE_IDEAL, valid=MODE_RANGE),
         *(real(VSA_PREFIX + f.name, PARAMETER, PARAMETER_INFO[f.name].unit,
-               f"mode 1 (vsaUT-II): {PARAMETER_INFO[f.name].description}", getattr(_V, f.name))
+               f"mode 1 (vsaUT-II): {PARAMETER_INFO[f.name].description}", getattr(_V, f.name),
+               valid=PARAMETER_INFO[f.name].valid)
           for f in fields(VsaParams)),
         *(v for leg in LEGS for v in _knee_variables(leg)),
         *(v for leg in LEGS for v in _knee_outputs(leg)),
@@ -301,9 +312,8 @@ class KneeActuatorComponent(Component):
         self.actuator = None
 
     def validate(self):
-        if self["mode"] not in (MODE_IDEAL, MODE_VSAUT2):
-            raise ComponentError(f"parameter mode = {self['mode']!r} is outside its valid "
-                                 f"range {{{MODE_IDEAL} (ideal), {MODE_VSAUT2} (vsaUT-II)}}")
+        """The cross-parameter checks of the mode's model (each parameter's own Range is
+        checked before)."""
         if self["mode"] == MODE_IDEAL:
             self._params()
         else:
@@ -390,9 +400,8 @@ class KneeActuatorComponent(Component):
         values = {f.name: self[VSA_PREFIX + f.name] for f in fields(VsaParams)}
         try:
             return VsaParams(**values)
-        except ComponentError as error:
-            raise ComponentError(re.sub(r"^parameter (\w+)", rf"parameter {VSA_PREFIX}\1",
-                                        str(error))) from None
+        except ParameterError as error:
+            raise ParameterError(_VSA_NAMES.sub(VSA_PREFIX + r"\1", str(error))) from None
 
     def _knees(self, prefix: str) -> tuple[float, float]:
         left, right = _KNEE_SLOTS[prefix]
@@ -403,6 +412,8 @@ class KneeActuatorComponent(Component):
         self.values[left], self.values[right] = values
 
 
+# the VsaParams fields named in a message (not inside a longer name)
+_VSA_NAMES = re.compile(r"(?<![\w.])(" + "|".join(f.name for f in fields(VsaParams)) + r")(?!\w)")
 _KNEE_SLOTS = {prefix: tuple(KneeActuatorComponent.index[f"{prefix}_{leg}"] for leg in LEGS)
                for prefix in ("zeta_cmd", "beta_eq_cmd", "beta", "dbeta", "zeta", "beta_eq",
                               "power", "E_act", "power_stiffness", "power_equilibrium", "pivot")}
@@ -461,6 +472,17 @@ BIPED_INPUTS = [("zeta_left", "N.m/rad", _P.zeta0, "actual left knee stiffness")
                 ("beta_eq_right", "rad", _P.beta0, "actual right knee spring equilibrium angle"),
                 ("hip_torque_cmd", "N.m", 0.0, "hip torque command at the joint (right vs left "
                  "leg)")]
+
+
+def _biped_range(name: str, where: str):
+    """The declared Range of the BipedPlant parameter ``name`` (group ``where``)."""
+    if where == "p":
+        return BIPED_RANGES[name]
+    if where == "c":
+        return CONTACT_RANGES[name.removeprefix("contact_")]
+    if where == "m":
+        return MOTOR_RANGES[name]
+    return {**STANDING_RANGES, **BIPED_SOLVER_RANGES}[name]
 
 
 def biped_params_from(values) -> BipedParams:
@@ -539,8 +561,8 @@ class BipedPlantComponent(Component):
                    "stick-spring friction, knee springs from the VSAs, DC-motor hip drive")
     default_stop_time = 2.0
     variables = (
-        *(real(name, PARAMETER, unit, text, value)
-          for name, unit, value, text, _ in BIPED_PARAMETERS),
+        *(real(name, PARAMETER, unit, text, value, valid=_biped_range(name, where))
+          for name, unit, value, text, where in BIPED_PARAMETERS),
         string("state0", PARAMETER, "initial state as a JSON list (q, dq, friction anchors; "
                "docs/biped.md); empty: standing, feet_apart and drop", ""),
         *(real(name, INPUT, unit, text, value) for name, unit, value, text in BIPED_INPUTS),
@@ -552,15 +574,36 @@ class BipedPlantComponent(Component):
         self.sim = None
 
     def validate(self):
-        self._params()
+        """The cross-parameter checks (each parameter's own Range is checked before) and
+        the start state."""
+        self._start_state(self._params())
 
     def build(self):
         params = self._params()
-        state = (np.array(json.loads(self["state0"]), dtype=float) if self["state0"] else
-                 standing_state(params, feet_apart=self["feet_apart"], drop=self["drop"]))
-        self.sim = BipedSimulator(params, state, t0=self.time, rtol=self["rtol"],
-                                  atol=self["atol"])
+        self.sim = BipedSimulator(params, self._start_state(params), t0=self.time,
+                                  rtol=self["rtol"], atol=self["atol"])
         self._apply_inputs()
+
+    def _start_state(self, params: BipedParams) -> np.ndarray:
+        """The state ``state0`` gives (ParameterError naming it if it is not a JSON list of
+        NS finite numbers), or the standing one of feet_apart and drop."""
+        text = self["state0"]
+        if not text:
+            return standing_state(params, feet_apart=self["feet_apart"], drop=self["drop"])
+        shown = text if len(text) <= 60 else text[:57] + "..."
+        try:
+            state = np.array(json.loads(text), dtype=float)
+        except (ValueError, TypeError) as error:   # not JSON, or not a list of numbers
+            raise ParameterError(f"parameter state0 = {shown!r} is not a JSON list of {NS} "
+                                 f"numbers: {error}") from None
+        if state.shape != (NS,):
+            raise ParameterError(f"parameter state0 must hold {NS} numbers (q, dq, friction "
+                                 f"anchors; docs/biped.md), got shape {state.shape}")
+        if not np.all(np.isfinite(state)):
+            bad = int(np.flatnonzero(~np.isfinite(state))[0])
+            raise ParameterError(f"parameter state0 holds a non-finite number: state0[{bad}] = "
+                                 f"{float(state[bad])!r}")
+        return state
 
     def compute_outputs(self):
         _BIPED_OUTPUTS.publish(self.values, self.sim.output_array())

@@ -30,9 +30,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
-from .params import ParameterError, check_finite, check_positive
+from .component import NON_NEGATIVE, POSITIVE, between
+from .params import check_positive
 
 GAP_RATE_LENGTH = 0.01   # m, see contact_gap
+# Valid ranges of ContactParams (named contact.<field> in messages)
+CONTACT_RANGES = {"k": POSITIVE, "n": between(1.0, 3.0), "alpha": NON_NEGATIVE,
+                  "mu": NON_NEGATIVE, "mu_v": NON_NEGATIVE, "k_t": POSITIVE, "b_t": POSITIVE}
 
 
 @dataclass(frozen=True)
@@ -53,16 +57,8 @@ class ContactParams:
     b_t: float = 1.5e3
 
     def __post_init__(self):
-        check_positive("contact.k", self.k, "N/m^n")
-        n = check_finite("contact.n", self.n)
-        if not 1.0 <= n <= 3.0:
-            raise ParameterError(f"contact.n must lie in [1, 3], got {self.n!r}")
-        for name in ("alpha", "mu", "mu_v"):
-            v = check_finite("contact." + name, getattr(self, name))
-            if v < 0.0:
-                raise ParameterError(f"contact.{name} must be >= 0, got {v!r}")
-        check_positive("contact.k_t", self.k_t, "N/m")
-        check_positive("contact.b_t", self.b_t, "N s/m")
+        for name, valid in CONTACT_RANGES.items():
+            valid.check("contact." + name, getattr(self, name))
 
     def array(self) -> np.ndarray:
         return np.array([self.k, self.n, self.alpha, self.mu, self.mu_v, self.k_t, self.b_t])

@@ -27,11 +27,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._jit import njit
-from .params import ParameterError, check_positive
+from .component import NON_NEGATIVE, POSITIVE, between
 
 # packed layout of DcMotorParams.array()
 M_N, M_KT, M_R, M_VMAX, M_IMAX, M_ETA, M_TAUMAX, M_JR = range(8)
 MOTOR_SIZE = 8
+# Valid ranges of DcMotorParams (named motor.<field> in messages)
+MOTOR_RANGES = {"gear_ratio": POSITIVE, "k_t": POSITIVE, "R": POSITIVE, "V_max": POSITIVE,
+                "i_max": POSITIVE, "efficiency": between(0.0, 1.0, open_low=True),
+                "tau_gear_max": POSITIVE, "J_rotor": NON_NEGATIVE}
 
 
 @dataclass(frozen=True)
@@ -48,17 +52,8 @@ class DcMotorParams:
     J_rotor: float = 134e-7           # kg m² rotor inertia              [S]
 
     def __post_init__(self):
-        check_positive("motor.gear_ratio", self.gear_ratio)
-        check_positive("motor.k_t", self.k_t, "N m/A")
-        check_positive("motor.R", self.R, "Ohm")
-        check_positive("motor.V_max", self.V_max, "V")
-        check_positive("motor.i_max", self.i_max, "A")
-        eta = float(self.efficiency)
-        if not 0.0 < eta <= 1.0:
-            raise ParameterError(f"motor.efficiency must lie in (0, 1], got {self.efficiency!r}")
-        check_positive("motor.tau_gear_max", self.tau_gear_max, "N m")
-        if not float(self.J_rotor) >= 0.0:
-            raise ParameterError(f"motor.J_rotor must be >= 0 kg m^2, got {self.J_rotor!r}")
+        for name, valid in MOTOR_RANGES.items():
+            valid.check("motor." + name, getattr(self, name))
 
     @property
     def reflected_inertia(self) -> float:

@@ -14,12 +14,14 @@ so states are the normalised ones of eqs. (8)–(10) and a velocity is a Froude 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from .component import between
 from .normalise import NaturalGait, unit_system
-from .params import ParameterError, SslipParams, check_alpha0, check_angle_deg, check_finite, \
+from .params import SslipParams, check_alpha0, check_angle_deg, check_finite, \
     check_positive
 from .sslip import SslipSimulator
 
@@ -27,6 +29,7 @@ MAP_RTOL, MAP_ATOL = 1e-12, 1e-13
 FD_STEP = 1e-6
 NEWTON_TOL = 1e-12
 T_MAX_STEP = 20.0
+SEARCH_BUDGET = 10.0  # s of wall time find_gaits spends tracing a family before giving up
 FROUDE_MAX = 1.0  # normalised time allowed for one step before "no VLO reached"
 
 
@@ -236,11 +239,14 @@ def _tangent(system, z, previous=None):
     return t
 
 
-def _continue(system, z, t, ds, max_points, froude_max):
+def _continue(system, z, t, ds, max_points, froude_max, deadline=None):
     """Pseudo-arclength continuation of the fixed-point curve from z along tangent t, until
-    the family ends (the map fails or Newton cannot follow) or Fr exceeds ``froude_max``."""
+    the family ends (the map fails or Newton cannot follow), Fr exceeds ``froude_max`` or
+    the ``deadline`` (time.monotonic()) passes."""
     points = []
     for _ in range(max_points):
+        if _expired(deadline):
+            return points
         for _attempt in range(6):
             z_pred = z + ds * t
 
@@ -266,23 +272,30 @@ def _continue(system, z, t, ds, max_points, froude_max):
     return points
 
 
+def _expired(deadline) -> bool:
+    return deadline is not None and time.monotonic() > deadline
+
+
 def trace_family(system: GaitSystem, max_points=200, ds=0.005, seeds=None,
-                 froude_max=FROUDE_MAX):
+                 froude_max=FROUDE_MAX, deadline=None):
     """Fixed points of the VLO map at (α0, ζ̃, β0), ordered along the family curve.
 
     The curve is followed up to ``froude_max`` (default 1, the walking limit of an inverted
     pendulum, v²/(gL0) < 1; the S-SLIP family itself goes on to near-level, all-double-
-    support gaits far beyond it). Returns a list of (z, StepResult); empty if none found.
+    support gaits far beyond it), or as far as it got when the ``deadline``
+    (time.monotonic()) passes. Returns a list of (z, StepResult); empty if none found.
     """
     for z0 in (seeds if seeds is not None else seed_points(system))[:8]:
+        if _expired(deadline):
+            return []
         z, step = refine_on_family(system, z0)
         if z is None:
             continue
         t = _tangent(system, z)
         if t is None:
             continue
-        fwd = _continue(system, z, t, ds, max_points, froude_max)
-        bwd = _continue(system, z, -t, ds, max_points, froude_max)
+        fwd = _continue(system, z, t, ds, max_points, froude_max, deadline)
+        bwd = _continue(system, z, -t, ds, max_points, froude_max, deadline)
         return bwd[::-1] + [(z, step)] + fwd
     return []
 
@@ -299,7 +312,8 @@ def find_gaits(system: GaitSystem, froude: float, y0_guess: float | None = None,
     """All natural gaits with average Froude number ``froude`` (highest ỹ0 first).
 
     With ``y0_guess`` only the fixed point reached by Newton from (ỹ0_guess, Fr, 0) is returned.
-    Raises GaitNotFound, with the speed range found, when there is none.
+    Raises GaitNotFound, with the speed range found, when there is none, or none within the
+    part of the family traced in ``SEARCH_BUDGET`` seconds.
     """
     froude = check_positive("froude", froude)
     if y0_guess is not None:
@@ -307,13 +321,18 @@ def find_gaits(system: GaitSystem, froude: float, y0_guess: float | None = None,
         z, step = refine_at_speed(system, np.array([y0_guess, froude, 0.0]), froude)
         if z is not None:
             return [make_gait(system, z, step, with_floquet)]
+    searched = ""
     if family is None:
-        family = trace_family(system, froude_max=max(FROUDE_MAX, 1.5 * froude))
+        deadline = time.monotonic() + SEARCH_BUDGET
+        family = trace_family(system, froude_max=max(FROUDE_MAX, 1.5 * froude),
+                              deadline=deadline)
+        if _expired(deadline):
+            searched = f" (search stopped after {SEARCH_BUDGET:g} s)"
     rng = froude_range(family)
     if rng is None:
         raise GaitNotFound(f"no natural gait exists at alpha0 = {math.degrees(system.alpha0):g} deg, "
-                           f"zeta = {system.zeta_n:g}, beta0 = {math.degrees(system.beta0):g} deg",
-                           None)
+                           f"zeta = {system.zeta_n:g}, beta0 = {math.degrees(system.beta0):g} deg"
+                           f"{searched}", None)
     gaits = []
     for (za, sa), (zb, sb) in zip(family, family[1:]):
         if (sa.froude - froude) * (sb.froude - froude) <= 0 and sa.froude != sb.froude:
@@ -327,15 +346,16 @@ def find_gaits(system: GaitSystem, froude: float, y0_guess: float | None = None,
             f"no natural gait at Froude number {froude:g} for alpha0 = "
             f"{math.degrees(system.alpha0):g} deg, zeta = {system.zeta_n:g}, beta0 = "
             f"{math.degrees(system.beta0):g} deg: natural gaits found there span Fr "
-            f"{rng[0]:.4g} to {rng[1]:.4g}", rng)
+            f"{rng[0]:.4g} to {rng[1]:.4g}{searched}", rng)
     if y0_guess is not None:
         gaits.sort(key=lambda g: abs(g.y0_n - y0_guess))
         return gaits[:1]
     return sorted(gaits, key=lambda g: -g.y0_n)
 
 
+Y0_GUESS_RANGE = between(0.0, 1.0, open_low=True)   # a normalised VLO height ỹ0
+
+
 def check_y0_guess(y0_guess: float | None):
-    if y0_guess is not None and not 0.0 < check_finite("y0_guess", y0_guess) <= 1.0:
-        raise ParameterError(f"y0_guess (normalised VLO height) must lie in (0, 1], got {y0_guess!r}")
-    return y0_guess
+    return None if y0_guess is None else Y0_GUESS_RANGE.check("y0_guess", y0_guess)
 

@@ -32,13 +32,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .params import PAPER_SSLIP, ParameterError
+from .component import NON_NEGATIVE, POSITIVE
+from .params import PAPER_SSLIP, check_relative
 
 # The stiffness range: ζ0 + u ≤ ζ0 + U_MAX (Sec. VII-B: u ∈ [−ζ0, 1000] N m/rad for the
 # biped; the S-SLIP takes the same upper bound) and, for the S-SLIP, ζ ≥ 1 % of ζ0 (Sec. III
 # asks only 0 < ζ0 + u).
 U_MAX = 1000.0               # N m/rad
 ZETA_MIN_FRACTION = 0.01
+# Valid ranges of IdealActuatorParams (N m/rad, s); also zeta_min <= zeta_max.
+IDEAL_ACTUATOR_RANGES = {"zeta0": POSITIVE, "zeta_min": NON_NEGATIVE, "zeta_max": NON_NEGATIVE,
+                         "tau": NON_NEGATIVE}
 
 
 @dataclass(frozen=True)
@@ -52,18 +56,9 @@ class IdealActuatorParams:
     tau: float = 0.0
 
     def __post_init__(self):
-        _require(self.zeta0 > 0.0, "zeta0", self.zeta0, "(0, inf) N.m/rad")
-        _require(self.zeta_max >= 0.0, "zeta_max", self.zeta_max, "[0, inf) N.m/rad")
-        _require(0.0 <= self.zeta_min <= self.zeta_max, "zeta_min", self.zeta_min,
-                 f"[0, zeta_max = {self.zeta_max!r}] N.m/rad")
-        _require(0.0 <= self.tau < math.inf, "tau", self.tau, "[0, inf) s")
-
-
-def _require(condition: bool, name: str, value: float, valid_range: str):
-    """Raise a ParameterError naming the parameter and its valid range (NaN fails too)."""
-    if not condition or not math.isfinite(value):
-        raise ParameterError(f"parameter {name} = {value!r} is outside its valid range "
-                             f"{valid_range}")
+        for name, valid in IDEAL_ACTUATOR_RANGES.items():
+            valid.check(name, getattr(self, name))
+        check_relative("zeta_min", self.zeta_min, 0.0, ("zeta_max", self.zeta_max))
 
 
 def clip_stiffness(zeta_cmd: float, zeta_min: float, zeta_max: float) -> float:

@@ -10,37 +10,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .component import ComponentError
+from .component import FINITE, POSITIVE, Range, between
+from .component import ParameterError  # noqa: F401  (re-exported: plant.params.ParameterError)
 
 G_EARTH = 9.81
 
 
-class ParameterError(ComponentError, ValueError):
-    """A model parameter outside its valid range; the message names both."""
-
-
 def check_finite(name: str, value: float) -> float:
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a finite real number, got {value!r}") from None
-    if not math.isfinite(value):
-        raise ParameterError(f"{name} must be a finite real number, got {value!r}")
-    return value
+    return float(FINITE.check(name, value, what=""))
 
 
 def check_positive(name: str, value: float, unit: str = "") -> float:
-    value = check_finite(name, value)
-    if value <= 0.0:
-        raise ParameterError(f"{name} must be > 0{(' ' + unit) if unit else ''}, got {value!r}")
-    return value
+    return float(POSITIVE.check(name, value, what=""))
 
 
 def check_open_interval(name: str, value: float, low: float, high: float, unit: str) -> float:
-    value = check_finite(name, value)
-    if not low < value < high:
-        raise ParameterError(f"{name} must lie in ({low:g}, {high:g}) {unit}, got {value!r}")
-    return value
+    return float(between(low, high, True, True).check(name, value, what=""))
 
 
 def check_angle_deg(name: str, value_rad: float, low_deg: float, high_deg: float) -> float:
@@ -48,6 +33,40 @@ def check_angle_deg(name: str, value_rad: float, low_deg: float, high_deg: float
     value_rad = check_finite(name, value_rad)
     check_open_interval(name + " (deg)", math.degrees(value_rad), low_deg, high_deg, "deg")
     return value_rad
+
+
+def check_relative(name: str, value, low=None, high=None, open_low: bool = False,
+                   open_high: bool = False, what: str = "parameter"):
+    """A cross-parameter check: ``value`` if it lies between ``low`` and ``high``, else a
+    ParameterError of the standard form naming the parameter(s) that bound it. Each bound is
+    a number, None (unbounded) or a (name, value) pair of another parameter::
+
+        parameter zeta_min = 2000.0 is outside its valid range [0, zeta_max = 1175.126]
+    """
+    bounds = [b[1] if isinstance(b, tuple) else b for b in (low, high)]
+    if Range(bounds[0], bounds[1], open_low, open_high).contains(value):
+        return value
+
+    def shown(bound, unbounded):
+        if bound is None:
+            return unbounded
+        return f"{bound[0]} = {bound[1]!r}" if isinstance(bound, tuple) else f"{bound:g}"
+
+    text = (f"{'(' if open_low or low is None else '['}{shown(low, '-inf')}, "
+            f"{shown(high, 'inf')}{')' if open_high or high is None else ']'}")
+    raise ParameterError(f"{what + ' ' if what else ''}{name} = {value!r} is outside its valid "
+                         f"range {text}")
+
+
+# Valid ranges of the S-SLIP's parameters (SI, angles in rad), used by SslipParams, the
+# components' variables (and so the FMUs' min/max) and the CLI flags.
+BETA0_RANGE = between(0.0, math.pi, True, True)       # knee rest angle, (0, 180) deg
+ALPHA0_RANGE = between(0.0, math.pi / 2, True, True)  # angle of attack, (0, 90) deg
+ZETA_N_RANGE = POSITIVE    # normalised knee stiffness ζ̃ = ζ0 / (m g L0), eq. (7)
+FROUDE_RANGE = POSITIVE    # average Froude number of a gait
+# beta_fall: a knee angle, (0, pi) here and below beta0 (checked by SslipParams)
+SSLIP_RANGES = {"m": POSITIVE, "lam1": POSITIVE, "lam2": POSITIVE, "beta0": BETA0_RANGE,
+                "g": POSITIVE, "zeta0": POSITIVE, "beta_fall": BETA0_RANGE}
 
 
 def rest_length(lam1: float, lam2: float, beta0: float) -> float:
@@ -73,13 +92,9 @@ class SslipParams:
     beta_fall: float = math.radians(30.0)
 
     def __post_init__(self):
-        check_positive("m", self.m, "kg")
-        check_positive("lam1", self.lam1, "m")
-        check_positive("lam2", self.lam2, "m")
-        check_angle_deg("beta0", self.beta0, 0.0, 180.0)
-        check_positive("g", self.g, "m/s^2")
-        check_positive("zeta0", self.zeta0, "N m/rad")
-        check_angle_deg("beta_fall", self.beta_fall, 0.0, math.degrees(self.beta0))
+        for name, valid in SSLIP_RANGES.items():
+            valid.check(name, getattr(self, name))
+        check_relative("beta_fall", self.beta_fall, 0.0, ("beta0", self.beta0), True, True)
 
     @property
     def L0(self) -> float:
@@ -95,11 +110,11 @@ class SslipParams:
     def from_normalised(cls, zeta_n: float, beta0: float, m: float = 80.0, lam1: float = 0.5,
                         lam2: float = 0.5, g: float = G_EARTH, **kw) -> "SslipParams":
         """Build the SI system whose ζ̃ (eq. 7) is ``zeta_n``."""
-        check_positive("zeta", zeta_n)
-        L0 = rest_length(check_positive("lam1", lam1, "m"), check_positive("lam2", lam2, "m"),
-                         check_angle_deg("beta0", beta0, 0.0, 180.0))
+        ZETA_N_RANGE.check("zeta", zeta_n)
+        for name, value in (("m", m), ("lam1", lam1), ("lam2", lam2), ("beta0", beta0), ("g", g)):
+            SSLIP_RANGES[name].check(name, value)
         return cls(m=m, lam1=lam1, lam2=lam2, beta0=beta0, g=g,
-                   zeta0=zeta_n * check_positive("m", m, "kg") * check_positive("g", g) * L0, **kw)
+                   zeta0=zeta_n * m * g * rest_length(lam1, lam2, beta0), **kw)
 
     def kernel_array(self, rtol: float, atol: float) -> np.ndarray:
         """Packed parameters for the numeric kernel (see plant.sslip_kernel.P_*)."""
@@ -109,7 +124,12 @@ class SslipParams:
 
 def check_alpha0(alpha0: float) -> float:
     """Angle of attack α0 (rad) in (0°, 90°)."""
-    return check_angle_deg("alpha0", alpha0, 0.0, 90.0)
+    return float(ALPHA0_RANGE.check("alpha0", alpha0))
+
+
+# Valid ranges of a VLO start (plant.sslip.SslipSimulator checks them; y0 is also at most
+# L0, checked there, and the angle of attack is ALPHA0_RANGE).
+VLO_START_RANGES = {"x0": FINITE, "y0": POSITIVE, "vx0": FINITE, "vy0": FINITE}
 
 
 @dataclass(frozen=True)

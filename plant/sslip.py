@@ -15,10 +15,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import sslip_kernel as k
-from .codes import LEFT, RIGHT
-from .params import SslipParams, check_alpha0, check_finite, check_positive
+from .codes import LEFT, LEGS, RIGHT
+from .component import POSITIVE, one_of
+from .params import VLO_START_RANGES, SslipParams, check_alpha0, check_finite, check_positive
 
 HALF_PI = 0.5 * math.pi
+# Valid ranges of the simulator's settings: the DOP853 tolerances and the start's stance leg
+SOLVER_RANGES = {"rtol": POSITIVE, "atol": POSITIVE}
+STANCE_LEG_RANGE = one_of(LEFT, RIGHT, labels=LEGS)
 _RUNNING_PHASES = (k.PHASE_SS, k.PHASE_DS)
 
 
@@ -54,16 +58,15 @@ class SslipSimulator:
                  c_stance: float | None = None, zeta: tuple[float, float] | None = None,
                  rtol: float = 1e-10, atol: float = 1e-12):
         self.params = params
-        self.P = params.kernel_array(check_positive("rtol", rtol), check_positive("atol", atol))
-        if stance_leg not in (LEFT, RIGHT):
-            raise ValueError(f"stance_leg must be 0 (left) or 1 (right), got {stance_leg!r}")
+        self.P = params.kernel_array(SOLVER_RANGES["rtol"].check("rtol", rtol),
+                                     SOLVER_RANGES["atol"].check("atol", atol))
+        STANCE_LEG_RANGE.check("stance_leg", stance_leg)
         alpha0 = check_alpha0(alpha0)
         hs = np.zeros(k.HS_SIZE)
         hs[k.H_T] = check_finite("t0", t0)
-        hs[k.H_X] = check_finite("x0", x0)
-        hs[k.H_Y] = check_finite("y0", y0)
-        hs[k.H_VX] = check_finite("vx0", vx0)
-        hs[k.H_VY] = check_finite("vy0", vy0)
+        hs[k.H_X], hs[k.H_Y], hs[k.H_VX], hs[k.H_VY] = (
+            VLO_START_RANGES[name].check(name, value)
+            for name, value in (("x0", x0), ("y0", y0), ("vx0", vx0), ("vy0", vy0)))
         hs[k.H_PHASE] = k.PHASE_SS
         hs[k.H_STANCE] = stance_leg
         hs[k.H_C1] = hs[k.H_X] if c_stance is None else check_finite("c_stance", c_stance)

@@ -55,58 +55,67 @@ Arrays of shape (2,) hold the two knees in the order of :data:`plant.codes.LEGS`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 
 from ._jit import njit
+from .component import NON_NEGATIVE, POSITIVE, Range, between
 from .ideal_actuator import StateView, knee_pair
-from .params import ParameterError
+from .params import check_relative
 
 TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)
 class VsaParam:
-    """Metadata of one parameter: unit, description, valid range (text), check."""
+    """Metadata of one parameter: unit, description, valid range (besides it: p_min < p_max
+    <= lever_length, checked by VsaParams)."""
 
     unit: str
     description: str
+    valid: Range = POSITIVE
 
 
-# name -> (unit, description); defaults and ranges are in VsaParams.
+EFFICIENCY_RANGE = between(0.0, 1.0, open_low=True)
+SUBSTEP_RANGE = between(0.0, 1e-3, open_low=True)
+# name -> (unit, description, valid range); the defaults are in VsaParams.
 PARAMETER_INFO: dict[str, VsaParam] = {
     "K0": VsaParam("N.m/rad", "lever stiffness scale k_s r^2 (zeta = K0 ((L - p)/p)^2)"),
     "lever_length": VsaParam("m", "lever length L between output end and spring end"),
     "p_min": VsaParam("m", "pivot travel end (hard stop) on the stiff side, 0 < p_min < p_max"),
     "p_max": VsaParam("m", "pivot travel end (hard stop) on the soft side, p_max <= L"),
-    "carriage_mass": VsaParam("kg", "mass of the pivot carriage"),
+    "carriage_mass": VsaParam("kg", "mass of the pivot carriage", NON_NEGATIVE),
     "m1_kt": VsaParam("N.m/A", "motor 1 (pivot) torque constant"),
     "m1_R": VsaParam("Ohm", "motor 1 terminal resistance"),
     "m1_J": VsaParam("kg.m2", "motor 1 rotor inertia (gearbox inertia neglected)"),
     "m1_U": VsaParam("V", "motor 1 supply voltage"),
     "m1_i_max": VsaParam("A", "motor 1 amplifier current limit"),
-    "m1_b": VsaParam("N.m.s/rad", "motor 1 viscous friction at the rotor"),
+    "m1_b": VsaParam("N.m.s/rad", "motor 1 viscous friction at the rotor", NON_NEGATIVE),
     "gear1_ratio": VsaParam("1", "gearbox ratio N1 between motor 1 and the spindle"),
     "spindle_lead": VsaParam("m", "spindle lead l (pivot travel per spindle turn)"),
-    "eta1": VsaParam("1", "forward efficiency of gearbox + spindle of motor 1, (0, 1]"),
+    "eta1": VsaParam("1", "forward efficiency of gearbox + spindle of motor 1, (0, 1]",
+                     EFFICIENCY_RANGE),
     "pivot_bandwidth": VsaParam("rad/s", "closed-loop bandwidth of the pivot position loop"),
     "m2_kt": VsaParam("N.m/A", "motor 2 (equilibrium) torque constant"),
     "m2_R": VsaParam("Ohm", "motor 2 terminal resistance"),
     "m2_J": VsaParam("kg.m2", "motor 2 rotor inertia (gearbox inertia neglected)"),
     "m2_U": VsaParam("V", "motor 2 supply voltage"),
     "m2_i_max": VsaParam("A", "motor 2 amplifier current limit"),
-    "m2_b": VsaParam("N.m.s/rad", "motor 2 viscous friction at the rotor"),
+    "m2_b": VsaParam("N.m.s/rad", "motor 2 viscous friction at the rotor", NON_NEGATIVE),
     "gear2_ratio": VsaParam("1", "gearbox ratio N2 between motor 2 and the equilibrium shaft"),
-    "eta2": VsaParam("1", "forward efficiency of the gearbox of motor 2, (0, 1]"),
+    "eta2": VsaParam("1", "forward efficiency of the gearbox of motor 2, (0, 1]",
+                     EFFICIENCY_RANGE),
     "output_inertia": VsaParam("kg.m2", "inertia of the lever/spring assembly moved by "
-                                        "motor 2, at the equilibrium shaft"),
+                                        "motor 2, at the equilibrium shaft", NON_NEGATIVE),
     "equilibrium_bandwidth": VsaParam("rad/s", "closed-loop bandwidth of the equilibrium "
                                                "position loop"),
     "omega_friction": VsaParam("rad/s", "motor speed of the tanh regularisation of the "
                                         "load-dependent gear friction"),
-    "substep": VsaParam("s", "fixed internal RK4 sub-step, (0, 1e-3]"),
+    "substep": VsaParam("s", "fixed internal RK4 sub-step, (0, 1e-3]", SUBSTEP_RANGE),
 }
+
+VSA_RANGES = {name: info.valid for name, info in PARAMETER_INFO.items()}
 
 
 @dataclass(frozen=True)
@@ -145,19 +154,11 @@ class VsaParams:
     substep: float = 5e-5
 
     def __post_init__(self):
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.name in ("m1_b", "m2_b", "carriage_mass", "output_inertia"):
-                _require(value >= 0.0, f.name, value, f"[0, inf) {PARAMETER_INFO[f.name].unit}")
-            elif f.name not in ("p_min", "p_max", "eta1", "eta2", "substep"):
-                _require(value > 0.0, f.name, value, f"(0, inf) {PARAMETER_INFO[f.name].unit}")
-        _require(0.0 < self.p_max <= self.lever_length, "p_max", self.p_max,
-                 f"(p_min, lever_length = {self.lever_length!r}] m")
-        _require(0.0 < self.p_min < self.p_max, "p_min", self.p_min,
-                 f"(0, p_max = {self.p_max!r}) m")
-        _require(0.0 < self.eta1 <= 1.0, "eta1", self.eta1, "(0, 1]")
-        _require(0.0 < self.eta2 <= 1.0, "eta2", self.eta2, "(0, 1]")
-        _require(0.0 < self.substep <= 1e-3, "substep", self.substep, "(0, 0.001] s")
+        for name, valid in VSA_RANGES.items():
+            valid.check(name, getattr(self, name))
+        check_relative("p_max", self.p_max, 0.0, ("lever_length", self.lever_length),
+                       open_low=True)
+        check_relative("p_min", self.p_min, 0.0, ("p_max", self.p_max), True, True)
 
     # ------------------------------------------------------------------ derived
     @property
@@ -179,13 +180,6 @@ class VsaParams:
     def zeta_range(self) -> tuple[float, float]:
         """The stiffness range the pivot travel allows, [ζ(p_max), ζ(p_min)]."""
         return lever_stiffness(self, self.p_max), lever_stiffness(self, self.p_min)
-
-
-def _require(condition: bool, name: str, value: float, valid_range: str):
-    """Raise a ParameterError naming the parameter and its valid range (NaN fails too)."""
-    if not condition or not math.isfinite(value):
-        raise ParameterError(f"parameter {name} = {value!r} is outside its valid range "
-                             f"{valid_range}")
 
 
 # ---------------------------------------------------------------------- lever map

@@ -260,20 +260,20 @@ def test_motor_limits():
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda: BipedParams(m_lower=-1.0), ("m_lower", "> 0")),
+    (lambda: BipedParams(m_lower=-1.0), ("m_lower", "(0, inf)")),
     (lambda: BipedParams(upper_hip_fraction=1.2), ("upper_hip_fraction", "[0, 1)")),
     (lambda: BipedParams(beta_min=3.0), ("beta_min", "beta0")),
     (lambda: BipedParams(upper_com=0.9), ("upper_com", "lam1")),
     (lambda: ContactParams(n=5.0), ("contact.n", "[1, 3]")),
-    (lambda: ContactParams(mu=-0.1), ("contact.mu", ">= 0")),
+    (lambda: ContactParams(mu=-0.1), ("contact.mu", "[0, inf)")),
     (lambda: DcMotorParams(efficiency=1.5), ("motor.efficiency", "(0, 1]")),
-    (lambda: BipedSimulator.standing(BipedParams(), rtol=0.0), ("rtol", "> 0")),
+    (lambda: BipedSimulator.standing(BipedParams(), rtol=0.0), ("rtol", "(0, inf)")),
     (lambda: BipedSimulator.standing(BipedParams(), method="Euler"),
      ("method", "'DOP853', 'scipy-DOP853'")),
     (lambda: standing_state(BipedParams(), feet_apart=3.0), ("feet_apart", "[0,")),
     (lambda: BipedSimulator.standing().set_knee(-1.0, ZETA0, 2.8, 2.8),
      ("zeta_left", "[0, 1196.6]")),
-    (lambda: BipedSimulator.standing().set_hip_torque(math.nan), ("hip_torque_cmd", "finite")),
+    (lambda: BipedSimulator.standing().set_hip_torque(math.nan), ("hip_torque_cmd", "(-inf, inf)")),
 ])
 def test_bad_parameters_raise(make, words):
     with pytest.raises(ParameterError) as err:

@@ -191,7 +191,7 @@ def test_two_fmus_in_one_process_use_their_own_code(fmu_dir, unzipped):
 # ---------------------------------------------------------------------- failures
 @pytest.mark.parametrize("parameters, expected", [
     ({"zeta_min": 2000.0}, "parameter zeta_min = 2000.0 is outside its valid range [0, zeta_max"),
-    ({"tau": -1.0}, "parameter tau = -1.0 is outside its valid range [0, inf) s"),
+    ({"tau": -1.0}, "parameter tau = -1.0 is outside its valid range [0, inf)"),
     ({"mode": 2}, "parameter mode = 2 is outside its valid range {0 (ideal), 1 (vsaUT-II)}"),
 ])
 def test_bad_parameter_fails_initialisation_with_a_named_log_line(knee_actuator, parameters,

@@ -413,10 +413,10 @@ def test_fmu_validates_clean_and_declares_the_new_outputs(fmu_dir):
 
 @pytest.mark.parametrize("parameters, expected", [
     ({"mode": 1, "vsa_p_min": 0.08},
-     "parameter vsa_p_min = 0.08 is outside its valid range (0, p_max = 0.07) m"),
+     "parameter vsa_p_min = 0.08 is outside its valid range (0, vsa_p_max = 0.07)"),
     ({"mode": 1, "vsa_eta2": 1.5}, "parameter vsa_eta2 = 1.5 is outside its valid range (0, 1]"),
     ({"mode": 1, "vsa_m1_i_max": -2.0},
-     "parameter vsa_m1_i_max = -2.0 is outside its valid range (0, inf) A"),
+     "parameter vsa_m1_i_max = -2.0 is outside its valid range (0, inf)"),
     ({"mode": 2}, "parameter mode = 2 is outside its valid range {0 (ideal), 1 (vsaUT-II)}"),
 ])
 def test_fmu_bad_parameters_fail_initialisation_named(vsa_fmu, parameters, expected):
