@@ -101,7 +101,8 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
     speeds = np.array([s["speed_avg"] for s in steps])
     strides = (speeds[: len(speeds) // 2 * 2].reshape(-1, 2).mean(axis=1)
                if len(speeds) >= 2 else np.array([]))
-    out = {"stop_reason": result.stop_reason, "fell": result.stop_reason != "stop_time",
+    out = {"stop_reason": result.stop_reason, "stop": result.stop_description(),
+           "fell": result.stop_reason != "stop_time",
            "skip_steps": skip_steps,
            "duration": float(d["time"][-1]), "steps": len(steps),
            "distance": float(d["plant.x"][-1] - d["plant.x"][0]),

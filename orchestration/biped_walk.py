@@ -26,7 +26,8 @@ from plant.codes import LEGS
 from plant.components import biped_parameters_for
 
 from .biped_analysis import extract_step, footfalls, summarize
-from .master import CosimInterrupted, run
+from .master import CosimError, CosimInterrupted, run
+from .outputs import json_text, progress_bar, write_json, write_text
 from .plots import plot_biped_figures
 from .results import CosimResult, write_outputs
 from .system import EventSpec, system_from_dict
@@ -87,7 +88,7 @@ def run_walk(reference: FourierReference, stop_time: float = WALK_STOP,
 # --- co-simulation: BipedController + KneeActuator + BipedPlant under the master ------------
 def reference_json(reference: FourierReference | None) -> str:
     """The controller's ``reference`` parameter: the reference as JSON, "" for none."""
-    return "" if reference is None else json.dumps(reference_record(reference))
+    return "" if reference is None else json_text(reference_record(reference), indent=None)
 
 
 def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STOP,
@@ -179,9 +180,25 @@ VSA_WALK = {"pivot_bandwidth": 150.0, "m1_i_max": 20.0}
 KNEE_ACTUATORS = {"vsa": VSA_WALK, "ideal": None}
 
 
+def _without_reference(passive, system, out: Path, fmu_dir, reference_step: int,
+                       walked: int) -> dict:
+    """The passive run did not walk the step a reference is fitted to: keep what it
+    recorded and say why nothing more was done."""
+    write_outputs(passive, out)
+    system.to_json(out / "system.json")
+    summary = summarize(passive)
+    summary.update(stop_reason="no_reference", co_simulated=fmu_dir is not None,
+                   message=f"the passive run walked {walked} full steps, so no reference "
+                           f"could be fitted to step {reference_step} (--reference-step must "
+                           f"be below {walked}; a longer --stop-time walks more steps)")
+    write_json(out / "summary.json", summary)
+    return summary
+
+
 def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
                locate_events: bool = True, eps: float = WALK_CONTROL.eps,
-               reference_step: int = REFERENCE_STEP, actuator: str = "vsa") -> dict:
+               reference_step: int = REFERENCE_STEP, actuator: str = "vsa",
+               progress: bool = False) -> dict:
     """``biped-passive`` or ``biped-walk`` on the FMUs (``fmu_dir``) or, with
     ``fmu_dir=None``, monolithic. The walk takes ``reference`` (a FourierReference) or fits
     one from a passive run of the same kind first. Writes results.csv, events.csv, figures,
@@ -193,7 +210,9 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     communication point there, so the controller also samples at each contact onset;
     ``locate_events=False`` logs them at the 1 ms grid instead, as a fixed-rate robot
     controller would see them. ``actuator`` (a key of ``KNEE_ACTUATORS``) selects the walk's
-    knee actuators: the vsaUT-II model as in the paper, or ideal ones.
+    knee actuators: the vsaUT-II model as in the paper, or ideal ones. ``progress`` shows a
+    bar per run on a terminal. A passive run too short for ``reference_step`` ends the
+    experiment with the passive results written and ``stop_reason`` "no_reference".
     """
     if actuator not in KNEE_ACTUATORS:
         raise ValueError(f"actuator must be one of {sorted(KNEE_ACTUATORS)}, got {actuator!r}")
@@ -203,11 +222,13 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
         """(result, the system run); an interrupted run's partial result"""
         vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
         system = biped_system(control, ref, t_end, vsa=vsa)
+        label = "biped walk" if control.stiffness_control else "biped passive"
         try:
             return run(system, fmu_dir, stop_time=t_end, locate_events=locate_events,
-                       backend="local" if fmu_dir is None else "fmi"), system
-        except CosimInterrupted as interrupted:
-            return interrupted.result, system
+                       backend="local" if fmu_dir is None else "fmi",
+                       progress=progress_bar(label, t_end, progress)), system
+        except (CosimInterrupted, CosimError) as stopped:
+            return stopped.result, system
 
     passive_stop = (stop_time or PASSIVE_STOP) if kind == "biped-passive" else PASSIVE_STOP
     passive, system = run_one(PASSIVE_CONTROL, None, passive_stop) if (
@@ -219,15 +240,14 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
         ff = footfalls(passive.data)
         walked = len(ff) - 1
         if not 0 <= reference_step < walked:
-            raise ValueError(f"reference_step must lie in [0, {walked - 1}]: the passive run "
-                             f"walked {walked} full steps, got {reference_step}")
+            return _without_reference(passive, system, out, fmu_dir, reference_step, walked)
         reference, report = passive_reference(passive, reference_step)
     if kind == "biped-passive":
         result, summary = passive, summarize(passive)
         summary["reference_fit"] = report
         write_outputs(result, out)
         if report is not None:
-            (out / "reference.json").write_text(reference_json(reference))
+            write_text(out / "reference.json", reference_json(reference))
             plot_biped_figures(passive, out, "fig11", "Fig. 11 analogue: constant knee "
                                "stiffness (dashed: VLO, shaded: reference step)",
                                (ff[reference_step][0], ff[reference_step + 1][0]))
@@ -240,5 +260,5 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     system.to_json(out / "system.json")
     summary["co_simulated"] = fmu_dir is not None
     summary["events_logged"] = len(result.events)
-    (out / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+    write_json(out / "summary.json", summary)
     return summary

@@ -1,16 +1,84 @@
-"""The ``vskwalk`` command line: one subcommand per job."""
+"""The ``vskwalk`` command line: one subcommand per job.
+
+Every flag is checked when it is parsed, against the Range declared beside the parameter
+it sets (plant/, controller/, the master's settings); system files, reference files and
+FMU parameters are checked by their loaders and by the components' own checks before
+anything is simulated, and output folders before a run starts. A refusal is one line on
+stderr naming the flag, field or file and its valid range, with exit status 2; a run that
+ends early exits 3 and one interrupted by Ctrl-C 130, both after writing what was
+recorded.
+"""
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
 from pathlib import Path
 
-from plant.params import G_EARTH, ParameterError
+from plant.component import ComponentError, ParameterError, Range
+from plant.gaits import Y0_GUESS_RANGE
+from plant.params import (ALPHA0_RANGE, BETA0_RANGE, FROUDE_RANGE, G_EARTH, SSLIP_RANGES,
+                          ZETA_N_RANGE)
+
+from .events import EVENT_TOL_RANGE
+from .outputs import (check_output_dir, check_output_file, json_text, output_lock,
+                      progress_bar)
+from .system import STEP_RANGE, STOP_TIME_RANGE
 
 COMMANDS = {}
+COUNT = Range(1)          # a number of grid points, workers, steps
+INDEX = Range(0)          # a step index
+
+
+class UsageError(Exception):
+    """A command line argparse or a flag's Range refuses; the message is the whole line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(f"{self.prog}: error: {message}")
+
+
+def number(valid: Range, degrees: bool = False):
+    """argparse type: a number within ``valid`` (a Range in rad for a flag in degrees)."""
+    shown = Range(*(None if b is None else math.degrees(b) for b in (valid.low, valid.high)),
+                  valid.open_low, valid.open_high) if degrees else valid
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not valid.contains(math.radians(value) if degrees else value):
+            raise argparse.ArgumentTypeError(f"{text} is outside the valid range {shown.text}")
+        return value
+    return parse
+
+
+def _stiffness(parameter: str) -> Range:
+    """The Range of a StiffnessController parameter (a gait-switch flag sets it)."""
+    from controller.components import StiffnessControllerComponent
+    return StiffnessControllerComponent.range_of(parameter)
+
+
+def _biped_control(parameter: str) -> Range:
+    """The Range of a BipedController parameter (a biped-walk flag sets it)."""
+    from controller.components import BipedControllerComponent
+    return BipedControllerComponent.range_of(parameter)
+
+
+def whole(valid: Range):
+    """argparse type: an integer within ``valid``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if not valid.contains(value):
+            raise argparse.ArgumentTypeError(f"{text} is outside the valid range {valid.text}")
+        return value
+    return parse
 
 
 def command(name, help_text):
@@ -22,34 +90,39 @@ def command(name, help_text):
 
 # --- vskwalk gait -------------------------------------------------------------------------
 def add_gait_args(p: argparse.ArgumentParser):
-    p.add_argument("--alpha0", type=float, default=70.0, help="angle of attack (deg), (0, 90)")
-    p.add_argument("--zeta", type=float, default=0.224, help="normalised knee stiffness ζ̃ > 0, eq. (7)")
-    p.add_argument("--beta0", type=float, default=170.0, help="knee rest angle (deg), (0, 180)")
-    p.add_argument("--froude", type=float, default=0.259, help="target average Froude number > 0")
-    p.add_argument("--y0-guess", type=float, default=None,
+    p.add_argument("--alpha0", type=number(ALPHA0_RANGE, degrees=True), default=70.0,
+                   help="angle of attack (deg), (0, 90)")
+    p.add_argument("--zeta", type=number(ZETA_N_RANGE), default=0.224,
+                   help="normalised knee stiffness ζ̃ > 0, eq. (7)")
+    p.add_argument("--beta0", type=number(BETA0_RANGE, degrees=True), default=170.0,
+                   help="knee rest angle (deg), (0, 180)")
+    p.add_argument("--froude", type=number(FROUDE_RANGE), default=0.259,
+                   help="target average Froude number > 0")
+    p.add_argument("--y0-guess", type=number(Y0_GUESS_RANGE), default=None,
                    help="normalised VLO height near which to take the fixed point, (0, 1]")
-    p.add_argument("--m", type=float, default=80.0, help="hip mass (kg) for the SI values")
-    p.add_argument("--lam1", type=float, default=0.5, help="upper leg length λ1 (m)")
-    p.add_argument("--lam2", type=float, default=0.5, help="lower leg length λ2 (m)")
-    p.add_argument("--g", type=float, default=G_EARTH, help="gravity (m/s^2)")
+    p.add_argument("--m", type=number(SSLIP_RANGES["m"]), default=80.0,
+                   help="hip mass (kg) for the SI values")
+    p.add_argument("--lam1", type=number(SSLIP_RANGES["lam1"]), default=0.5,
+                   help="upper leg length λ1 (m)")
+    p.add_argument("--lam2", type=number(SSLIP_RANGES["lam2"]), default=0.5,
+                   help="lower leg length λ2 (m)")
+    p.add_argument("--g", type=number(SSLIP_RANGES["g"]), default=G_EARTH,
+                   help="gravity (m/s^2)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 @command("gait", "find a natural gait of the passive S-SLIP (Sec. II-C) at a target speed")
 def cmd_gait(args):
-    from plant.gaits import GaitSystem, check_y0_guess, find_gaits
-    from plant.params import check_positive
+    from plant.gaits import GaitSystem, find_gaits
 
-    for name in ("m", "lam1", "lam2", "g"):
-        check_positive(name, getattr(args, name))
     system = GaitSystem.from_degrees(args.alpha0, args.zeta, args.beta0, args.lam1 / args.lam2)
-    gaits = find_gaits(system, args.froude, check_y0_guess(args.y0_guess))
+    gaits = find_gaits(system, args.froude, args.y0_guess)
     records = [g.summary(args.m, args.lam1, args.lam2, args.g) for g in gaits]
     if args.json:
         out = dict(records[0])
         if len(records) > 1:
             out["alternatives"] = records[1:]
-        print(json.dumps(out, indent=2))
+        print(json_text(out, indent=2))
         return 0
     if len(records) > 1:
         print(f"{len(records)} natural gaits at Fr = {args.froude:g}; showing the first "
@@ -81,15 +154,19 @@ def format_gait(r: dict) -> str:
 
 # --- vskwalk gait-map ---------------------------------------------------------------------
 def add_gait_map_args(p: argparse.ArgumentParser):
-    p.add_argument("--alpha0", type=float, nargs=2, default=(60.0, 80.0), metavar=("MIN", "MAX"))
-    p.add_argument("--zeta", type=float, nargs=2, default=(0.1, 0.4), metavar=("MIN", "MAX"))
-    p.add_argument("--beta0", type=float, nargs=2, default=(150.0, 176.0), metavar=("MIN", "MAX"))
-    p.add_argument("--n-alpha0", type=int, default=5)
-    p.add_argument("--n-zeta", type=int, default=4)
-    p.add_argument("--n-beta0", type=int, default=3)
-    p.add_argument("--froude-max", type=float, default=1.0,
+    p.add_argument("--alpha0", type=number(ALPHA0_RANGE, degrees=True), nargs=2,
+                   default=(60.0, 80.0), metavar=("MIN", "MAX"), help="(deg), in (0, 90)")
+    p.add_argument("--zeta", type=number(ZETA_N_RANGE), nargs=2, default=(0.1, 0.4),
+                   metavar=("MIN", "MAX"), help="normalised knee stiffness, > 0")
+    p.add_argument("--beta0", type=number(BETA0_RANGE, degrees=True), nargs=2,
+                   default=(150.0, 176.0), metavar=("MIN", "MAX"), help="(deg), in (0, 180)")
+    p.add_argument("--n-alpha0", type=whole(COUNT), default=5)
+    p.add_argument("--n-zeta", type=whole(COUNT), default=4)
+    p.add_argument("--n-beta0", type=whole(COUNT), default=3)
+    p.add_argument("--froude-max", type=number(FROUDE_RANGE), default=1.0,
                    help="follow each family up to this Froude number")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: all cores)")
+    p.add_argument("--workers", type=whole(COUNT), default=None,
+                   help="processes (default: all cores)")
     p.add_argument("--output", type=Path, default=Path("out/gait-map"))
     p.add_argument("--no-progress", action="store_true")
 
@@ -100,9 +177,10 @@ def cmd_gait_map(args):
 
     from plant import gait_map
 
-    alphas = gait_map.grid(*args.alpha0, args.n_alpha0, "alpha0")
-    zetas = gait_map.grid(*args.zeta, args.n_zeta, "zeta")
-    betas = gait_map.grid(*args.beta0, args.n_beta0, "beta0")
+    alphas = gait_map.grid(*args.alpha0, args.n_alpha0, "--alpha0")
+    zetas = gait_map.grid(*args.zeta, args.n_zeta, "--zeta")
+    betas = gait_map.grid(*args.beta0, args.n_beta0, "--beta0")
+    check_output_dir("--output", args.output)
     csv_path = args.output / "gait_map.csv"
     executor = cf.ProcessPoolExecutor(max_workers=args.workers) if args.workers else None
     try:
@@ -134,9 +212,14 @@ def add_build_args(p: argparse.ArgumentParser):
 
 @command("build-fmus", "build the FMI 2.0 co-simulation FMUs with pythonfmu")
 def cmd_build_fmus(args):
-    from fmus.build import build_fmus
+    from fmus.build import BuildError, build_fmus
 
-    for path in build_fmus(args.dest, args.names or None):
+    check_output_dir("--dest", args.dest)
+    try:
+        paths = build_fmus(args.dest, args.names or None)
+    except BuildError as error:
+        raise ParameterError(str(error)) from None
+    for path in paths:
         print(path)
     return 0
 
@@ -158,27 +241,23 @@ def exit_code(stop_reason: str) -> int:
     return {"stop_time": 0, "interrupted": 130}.get(stop_reason, 3)
 
 
-def check_positive_flag(name: str, value) -> None:
-    """A finite, positive flag value (None: not given)."""
-    if value is not None and not (math.isfinite(value) and value > 0):
-        raise ParameterError(f"--{name.replace('_', '-')} must be a finite number > 0, "
-                             f"got {value}")
-
-
 def read_reference(path: Path):
     """A FourierReference from a reference.json (``vskwalk biped-passive`` writes one)."""
-    from controller.references import reference_from_record
+    from controller.references import read_reference_file
     try:
-        return reference_from_record(json.loads(path.read_text()))
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise ParameterError(f"--reference {path}: not a readable reference.json "
-                             f"({type(error).__name__}: {error})") from None
+        return read_reference_file(path)
+    except ParameterError as error:
+        raise ParameterError(f"--reference {path}: {error}") from None
 
 
 def fmus_for(fmu_dir: Path | None) -> Path:
-    """The given FMU folder, or the cached build of the current sources (built only when
-    they changed, fmus.build.cached_fmus)."""
+    """The given FMU folder (it must hold FMUs), or the cached build of the current sources
+    (built only when they changed, fmus.build.cached_fmus)."""
     if fmu_dir is not None:
+        if not fmu_dir.is_dir():
+            raise ParameterError(f"--fmu-dir {fmu_dir}: not a folder")
+        if not any(fmu_dir.glob("*.fmu")):
+            raise ParameterError(f"--fmu-dir {fmu_dir}: holds no .fmu files")
         return fmu_dir
     from fmus.build import cached_fmus
     return cached_fmus()
@@ -186,31 +265,42 @@ def fmus_for(fmu_dir: Path | None) -> Path:
 
 def add_cosim_args(p: argparse.ArgumentParser):
     p.add_argument("system", help="system file, or a shipped system name (e.g. sslip_passive)")
-    p.add_argument("--stop-time", type=float, default=None)
-    p.add_argument("--step", type=float, default=None, help="communication step (s)")
+    p.add_argument("--stop-time", type=number(STOP_TIME_RANGE), default=None)
+    p.add_argument("--step", type=number(STEP_RANGE), default=None,
+                   help="communication step (s)")
     p.add_argument("--output", type=Path, default=Path("out/cosim"))
     p.add_argument("--fmu-dir", type=Path, default=None,
-                   help="prebuilt FMUs (default: build them into build/fmus)")
-    p.add_argument("--event-tol", type=float, default=1e-9, help="event time tolerance (s)")
+                   help="prebuilt FMUs (default: the build of the current sources, cached)")
+    p.add_argument("--event-tol", type=number(EVENT_TOL_RANGE), default=1e-9,
+                   help="event time tolerance (s)")
     p.add_argument("--no-events", action="store_true", help="do not locate events")
     p.add_argument("--plot", action="store_true", help="write hip.png")
 
 
 @command("cosim", "co-simulate a system file with the fmpy master")
 def cmd_cosim(args):
-    from orchestration.master import CosimInterrupted, run
+    from orchestration.master import CosimError, CosimInterrupted, check_run, run
     from orchestration.results import write_outputs
     from orchestration.system import load_system
 
     system = load_system(resolve_system(args.system))
-    for name in ("stop_time", "step", "event_tol"):
-        check_positive_flag(name, getattr(args, name))
-    try:
-        result = run(system, fmus_for(args.fmu_dir), stop_time=args.stop_time, step=args.step,
-                     event_tol=args.event_tol, locate_events=not args.no_events)
-    except CosimInterrupted as exc:
-        result = exc.result
-    write_outputs(result, args.output)
+    stop_time = system.stop_time if args.stop_time is None else args.stop_time
+    step = system.step if args.step is None else args.step
+    if step > stop_time:
+        raise ParameterError(f"{'--step' if args.step else 'the system step'} {step:g} s is "
+                             f"larger than {'--stop-time' if args.stop_time else 'its stop_time'}"
+                             f" {stop_time:g} s")
+    check_output_dir("--output", args.output)
+    fmu_dir = fmus_for(args.fmu_dir)
+    check_run(system, fmu_dir, args.stop_time, args.step, args.event_tol)
+    with output_lock("--output", args.output):
+        try:
+            result = run(system, fmu_dir, stop_time=args.stop_time, step=args.step,
+                         event_tol=args.event_tol, locate_events=not args.no_events,
+                         progress=progress_bar(system.name, args.stop_time or system.stop_time))
+        except (CosimInterrupted, CosimError) as exc:
+            result = exc.result
+        write_outputs(result, args.output)
     if args.plot and "plant.y" in result.data.dtype.names:
         from orchestration.plots import plot_hip
         plot_hip(result.data, args.output / "hip.png", title=system.name)
@@ -220,10 +310,9 @@ def cmd_cosim(args):
 
 def report_stop(result, out_dir) -> str:
     lines = [f"{len(result.data)} communication points, {len(result.events)} events -> "
-             f"{out_dir}/results.csv, {out_dir}/events.csv; stop: {result.stop_reason}"]
-    if result.stop_reason != "stop_time":
-        lines.append(f"  {result.failed_instance} at t = {result.failure_time}: "
-                     f"{result.failure_message or ''}")
+             f"{out_dir}/results.csv, {out_dir}/events.csv; stop: {result.stop_reason}",
+             f"  {result.stop_description()}"]
+    if result.stop_reason not in ("stop_time", "interrupted"):
         lines.extend(f"  | {line}" for line in result.failure_log[-10:])
     return "\n".join(lines)
 
@@ -238,19 +327,27 @@ def add_ssp_args(p: argparse.ArgumentParser):
 def cmd_export_ssp(args):
     from orchestration.system import export_ssp, load_system
 
+    from orchestration.master import check_run
+
     system = load_system(resolve_system(args.system))
-    print(export_ssp(system, fmus_for(args.fmu_dir), args.output))
+    check_output_file("--output", args.output)
+    fmu_dir = fmus_for(args.fmu_dir)
+    check_run(system, fmu_dir)
+    print(export_ssp(system, fmu_dir, args.output))
     return 0
 
 
 # --- vskwalk gait-switch ------------------------------------------------------------------
 def add_gait_switch_args(p: argparse.ArgumentParser):
-    p.add_argument("--stop-time", type=float, default=12.5, help="simulated time (s)")
-    p.add_argument("--step", type=float, default=1e-3, help="communication step (s)")
-    p.add_argument("--switch-x", type=float, nargs=2, default=(1.0, 5.5), metavar=("X1", "X2"),
-                   help="positions of the switches to the fast gait and back (m)")
+    p.add_argument("--stop-time", type=number(STOP_TIME_RANGE), default=12.5,
+                   help="simulated time (s)")
+    p.add_argument("--step", type=number(STEP_RANGE), default=1e-3,
+                   help="communication step (s)")
+    p.add_argument("--switch-x", type=number(_stiffness("switch_x1")), nargs=2,
+                   default=(1.0, 5.5), metavar=("X1", "X2"),
+                   help="positions of the switches to the fast gait and back (m), X1 < X2")
     p.add_argument("--switch-method", choices=("blend", "abrupt"), default="blend")
-    p.add_argument("--blend-steps", type=int, default=5)
+    p.add_argument("--blend-steps", type=whole(_stiffness("blend_steps")), default=5)
     p.add_argument("--blend-curve", choices=("smoothstep", "linear"), default="smoothstep")
     p.add_argument("--monolithic", action="store_true",
                    help="run the monolithic sampled-data reference instead of the FMUs")
@@ -262,43 +359,54 @@ def add_gait_switch_args(p: argparse.ArgumentParser):
 @command("gait-switch", "the paper's experiment (Sec. IV, Figs. 4-6): slow -> fast -> slow gait")
 def cmd_gait_switch(args):
     from orchestration import gait_switch as gs
-    from orchestration.master import CosimInterrupted
+    from orchestration.master import CosimError, CosimInterrupted, check_run
     from orchestration.results import write_outputs
 
-    check_positive_flag("stop_time", args.stop_time)
-    check_positive_flag("step", args.step)
-    if args.blend_steps < 1:
-        raise ParameterError(f"--blend-steps must be >= 1, got {args.blend_steps}")
+    if not args.switch_x[0] < args.switch_x[1]:
+        raise ParameterError(f"--switch-x {args.switch_x[0]:g} {args.switch_x[1]:g}: the switch "
+                             f"back (X2) must lie ahead of the switch to the fast gait (X1)")
+    if args.step > args.stop_time:
+        raise ParameterError(f"--step {args.step:g} is larger than --stop-time "
+                             f"{args.stop_time:g}")
+    check_output_dir("--output", args.output)
     scenario = gs.Scenario(tuple(args.switch_x), args.stop_time, args.step, args.switch_method,
                            args.blend_steps, args.blend_curve)
-    try:
-        result = (gs.run_monolithic(scenario) if args.monolithic
-                  else gs.run_cosim(scenario, fmus_for(args.fmu_dir)))
-    except CosimInterrupted as interrupted:
-        result = interrupted.result
-    write_outputs(result, args.output)
-    gs.plot_figures(result, args.output, scenario.switch_x)
+    fmu_dir = None if args.monolithic else fmus_for(args.fmu_dir)
+    check_run(gs.scenario_system(scenario), fmu_dir, scenario.stop_time, scenario.step,
+              backend="local" if args.monolithic else "fmi")
+    with output_lock("--output", args.output):
+        bar = progress_bar("gait-switch", scenario.stop_time, enabled=not args.json)
+        try:
+            result = (gs.run_monolithic(scenario, progress=bar) if args.monolithic
+                      else gs.run_cosim(scenario, fmu_dir, progress=bar))
+        except (CosimInterrupted, CosimError) as stopped:
+            result = stopped.result
+        write_outputs(result, args.output)
+        gs.plot_figures(result, args.output, scenario.switch_x)
     summary = gs.summarize(result, scenario)
-    print(json.dumps(summary, indent=2) if args.json else
+    print(json_text(summary, indent=2) if args.json else
           gs.format_summary(summary) + f"\nwrote {args.output}/results.csv, events.csv, fig4-6")
+    if not result.completed:
+        print(f"vskwalk gait-switch: {result.stop_description()}", file=sys.stderr)
     return exit_code(result.stop_reason)
 
 
 # --- vskwalk biped-passive / biped-walk --------------------------------------------------------
 def add_biped_args(p: argparse.ArgumentParser):
-    p.add_argument("--stop-time", type=float, default=None, help="simulated time (s)")
+    p.add_argument("--stop-time", type=number(STOP_TIME_RANGE), default=None,
+                   help="simulated time (s)")
     p.add_argument("--monolithic", action="store_true", help="no FMUs: one process")
     p.add_argument("--grid-events", action="store_true",
                    help="log touch-downs/lift-offs at the grid instead of locating them")
     p.add_argument("--reference", type=Path, default=None,
                    help="biped-walk: reference.json from biped-passive (default: run it)")
-    p.add_argument("--reference-step", type=int, default=None,
+    p.add_argument("--reference-step", type=whole(INDEX), default=None,
                    help="passive step the reference is fitted to (default 0: the first "
                         "full step, the paper's 'second step')")
     p.add_argument("--actuator", choices=("vsa", "ideal"), default="vsa",
                    help="biped-walk: knee actuators, vsaUT-II model as in the paper (default; "
                         "KneeActuator mode 1) or ideal (mode 0)")
-    p.add_argument("--eps", type=float, default=None,
+    p.add_argument("--eps", type=number(_biped_control("eps")), default=None,
                    help="biped-walk: height-control zone eps (m); default 0.2, paper 0.1")
     p.add_argument("--fmu-dir", type=Path, default=None)
     p.add_argument("--output", type=Path, default=None)
@@ -309,18 +417,24 @@ def _biped(kind, args):
     from orchestration import biped_walk as bw
     from orchestration.biped_analysis import format_summary
 
-    check_positive_flag("stop_time", args.stop_time)
+    if kind == "biped-passive":
+        for flag, value in (("--reference", args.reference), ("--eps", args.eps)):
+            if value is not None:
+                raise ParameterError(f"{flag} is read by biped-walk only (biped-passive has no "
+                                     f"stiffness control)")
     reference = read_reference(args.reference) if args.reference else None
+    out = check_output_dir("--output", args.output or Path("out") / kind)
     fmu_dir = None if args.monolithic else fmus_for(args.fmu_dir)
-    out = args.output or Path("out") / kind
     eps = bw.WALK_CONTROL.eps if args.eps is None else args.eps
     step = bw.REFERENCE_STEP if args.reference_step is None else args.reference_step
-    if not eps >= 0 or step < 0:
-        raise ParameterError(f"--eps must be >= 0 and --reference-step >= 0, got {eps}, {step}")
-    summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference, not args.grid_events,
-                            eps, step, args.actuator)
-    print(json.dumps(summary, indent=1, default=float) if args.json else
+    with output_lock("--output", out):
+        summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference,
+                                not args.grid_events, eps, step, args.actuator,
+                                progress=not args.json)
+    print(json_text(summary) if args.json else
           format_summary(kind, summary) + f"\nwrote {out}/")
+    if summary["stop_reason"] != "stop_time":
+        print(f"vskwalk {kind}: {summary.get('message') or summary['stop']}", file=sys.stderr)
     return exit_code(summary["stop_reason"])
 
 
@@ -342,7 +456,8 @@ ARGUMENTS = {"gait": add_gait_args, "gait-map": add_gait_map_args,
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vskwalk", description=__doc__)
+    parser = _Parser(prog="vskwalk", description=__doc__.split("\n\n")[0],
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     for name, (_, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
@@ -351,16 +466,34 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one command; returns its exit status (2: refused, one line on stderr)."""
+    try:
+        args, unknown = build_parser().parse_known_args(argv)
+        if unknown:   # argparse would report these from the top-level parser
+            raise UsageError(f"vskwalk {args.command}: error: unrecognized arguments: "
+                             f"{' '.join(unknown)}")
+    except UsageError as error:
+        print(error, file=sys.stderr)
+        return 2
+    except SystemExit as leaving:        # --help
+        return leaving.code or 0
     # The project's own runs compile the FMUs' kernels with numba too (cached per FMU in
     # ~/.cache/vskwalk); other hosts get plain Python unless they set this themselves.
     os.environ.setdefault("VSKWALK_FMU_NUMBA", "1")
     fn = COMMANDS[args.command][0]
     try:
         return fn(args)
-    except (ParameterError, ValueError) as exc:
-        print(f"vskwalk {args.command}: error: {exc}", file=sys.stderr)
+    except (ParameterError, ComponentError, ValueError) as exc:
+        print(f"vskwalk {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"vskwalk {args.command}: interrupted before the run started; nothing written",
+              file=sys.stderr)
+        return 130
+
+
+def _one_line(error: Exception) -> str:
+    return " ".join(str(error).split())
 
 
 def run_and_exit(argv=None):

@@ -9,7 +9,12 @@ from __future__ import annotations
 
 import math
 
+from plant.component import POSITIVE
+
 from .results import EventRecord
+
+#: valid event time tolerance (s)
+EVENT_TOL_RANGE = POSITIVE
 
 
 class Watch:

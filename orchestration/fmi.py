@@ -53,6 +53,10 @@ class FmiBackend:
     def variables(description) -> dict:
         return {v.name: v for v in description.modelVariables}
 
+    @staticmethod
+    def model_name(description) -> str:
+        return description.modelName
+
     def instance(self, system, component, description, rollback: bool) -> "FmiInstance":
         path = str(system.fmu_path(component, self.fmu_dir))
         return FmiInstance(component.name, description, unzipped(path), rollback)

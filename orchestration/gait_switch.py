@@ -55,16 +55,18 @@ def scenario_system(scenario: Scenario):
 
 
 def run_cosim(scenario: Scenario, fmu_dir=None, event_tol=1e-9, locate_events=True,
-              backend="fmi"):
-    """The scenario on the FMUs in ``fmu_dir`` (``backend="local"``: in-process)."""
+              backend="fmi", progress=None):
+    """The scenario on the FMUs in ``fmu_dir`` (``backend="local"``: in-process);
+    ``progress`` as for :func:`orchestration.master.run`."""
     return run(scenario_system(scenario), fmu_dir, stop_time=scenario.stop_time,
                step=scenario.step, event_tol=event_tol, locate_events=locate_events,
-               backend=backend)
+               backend=backend, progress=progress)
 
 
-def run_monolithic(scenario: Scenario, event_tol=1e-9, locate_events=True):
+def run_monolithic(scenario: Scenario, event_tol=1e-9, locate_events=True, progress=None):
     """The scenario in-process: the same master and components as :func:`run_cosim`."""
-    return run_cosim(scenario, None, event_tol, locate_events, backend="local")
+    return run_cosim(scenario, None, event_tol, locate_events, backend="local",
+                     progress=progress)
 
 
 # --- summary ------------------------------------------------------------------------------
@@ -98,7 +100,8 @@ def summarize(result, scenario: Scenario, params: SslipParams = PAPER_PARAMS) ->
         after["energy_change_at_switch"] = after["energy_vlo_mean"] - before["energy_vlo_mean"]
     u = np.abs(np.concatenate([result["controller.u_left"], result["controller.u_right"]]))
     return {"segments": segments, "max_abs_u": float(np.max(u)),
-            "stop_reason": result.stop_reason, "steps": int(result["plant.steps"][-1]),
+            "stop_reason": result.stop_reason, "stop": result.stop_description(),
+            "steps": int(result["plant.steps"][-1]),
             "fell": result.stop_reason != "stop_time", "zeta0": params.zeta0,
             "scenario": {"switch_x": list(scenario.switch_x), "switch_method":
                          scenario.switch_method, "blend_steps": scenario.blend_steps,

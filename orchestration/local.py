@@ -11,7 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from controller.components import BipedControllerComponent, StiffnessControllerComponent
-from plant.component import OUTPUT, STRING, Component
+from plant.component import OUTPUT, STRING, Component, ComponentError, ParameterError
 from plant.components import BipedPlantComponent, KneeActuatorComponent, SslipPlantComponent
 
 from .protocol import InstanceError, Terminated, store, value_slots
@@ -20,6 +20,26 @@ from .protocol import InstanceError, Terminated, store, value_slots
 COMPONENTS: dict[str, type[Component]] = {cls.model_name: cls for cls in (
     SslipPlantComponent, KneeActuatorComponent, StiffnessControllerComponent,
     BipedPlantComponent, BipedControllerComponent)}
+
+
+def check_parameters(system, model_names: dict[str, str]) -> None:
+    """Initialise, in this process, every instance whose model (``model_names[instance]``)
+    is a vskwalk component, before anything is instantiated: its declared Ranges,
+    ``validate`` and the build of its model (a start state that is not one, a gait target
+    that does not exist) refuse a bad value or combination as a ParameterError naming the
+    instance and the parameter, instead of failing the FMU at initialisation."""
+    for component in system.components:
+        cls = COMPONENTS.get(model_names[component.name])
+        if cls is None or not all(name in cls.index for name in component.parameters):
+            continue    # not ours (a foreign FMU of the same name): its host checks it
+        probe = cls()
+        try:
+            for name, value in component.parameters.items():
+                probe.set((cls.index[name],), (value,), cls.variables[cls.index[name]].type)
+            probe.setup(0.0)
+            probe.initialize()
+        except (ComponentError, ValueError, ArithmeticError) as error:
+            raise ParameterError(f"{component.name}: {error}") from None
 
 
 class LocalBackend:
@@ -45,6 +65,10 @@ class LocalBackend:
     @staticmethod
     def variables(component_class) -> dict:
         return {v.name: v for v in component_class.variables}
+
+    @staticmethod
+    def model_name(component_class) -> str:
+        return component_class.model_name
 
     def instance(self, system, component, description, rollback: bool) -> "LocalInstance":
         return LocalInstance(component.name, description)

@@ -16,12 +16,14 @@ import math
 import signal
 import threading
 
-from .events import Bracket, Watch
+from plant.component import ParameterError
+
+from .events import EVENT_TOL_RANGE, Bracket, Watch
 from .fmi import FmiBackend
-from .local import LocalBackend
+from .local import LocalBackend, check_parameters
 from .protocol import InstanceError, Terminated
 from .results import CosimResult, EventRecord, build_data
-from .system import System, split_name
+from .system import STEP_RANGE, STOP_TIME_RANGE, System, split_name
 
 FATAL = 4
 
@@ -54,8 +56,29 @@ def make_backend(backend="fmi", fmu_dir=None):
     return backend
 
 
+def check_run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol=1e-9,
+              backend="fmi"):
+    """Every check :func:`run` makes before it instantiates anything: the settings against
+    their ranges, the system against its FMUs (names, causalities, types, min/max) and the
+    parameters against the components' own checks. Raises ParameterError (a ValueError)
+    naming what is wrong; returns the back end's descriptions."""
+    stop_time = system.stop_time if stop_time is None else stop_time
+    step = system.step if step is None else step
+    for name, value, valid in (("stop_time", stop_time, STOP_TIME_RANGE),
+                               ("step", step, STEP_RANGE),
+                               ("event_tol", event_tol, EVENT_TOL_RANGE)):
+        valid.check(name, value, what="")
+    if step > stop_time:
+        raise ParameterError(f"step = {step!r} s is larger than stop_time = {stop_time!r} s")
+    backend = make_backend(backend, fmu_dir)
+    descriptions = backend.descriptions(system)
+    check_parameters(system, {name: backend.model_name(d) for name, d in descriptions.items()})
+    return descriptions
+
+
 def run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol=1e-9,
-        locate_events=True, record=None, input_overrides=None, backend="fmi") -> CosimResult:
+        locate_events=True, record=None, input_overrides=None, backend="fmi",
+        progress=None) -> CosimResult:
     """Co-simulate ``system`` from 0 to ``stop_time`` on the grid k * ``step``.
 
     ``fmu_dir`` is where FMU files are (default: the system file's folder); ``backend``
@@ -66,13 +89,24 @@ def run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol=1e-9,
     connections. With ``locate_events`` every declared event is located to
     ``event_tol`` seconds; without it events are only logged at grid times.
 
-    Instance failures and terminations end the run cleanly and are reported in the
-    result; Ctrl-C raises :class:`CosimInterrupted` carrying the partial result.
+    ``progress`` is a tqdm-like bar (``update(seconds)``, ``close()``) advanced in simulated
+    seconds about 200 times per run, and closed at the end.
+
+    Every setting and parameter is checked before anything is instantiated (ParameterError
+    naming it and its range). Instance failures and terminations end the run cleanly and are
+    reported in the result; Ctrl-C raises :class:`CosimInterrupted` carrying the partial
+    result.
     """
-    master = _Master(system, make_backend(backend, fmu_dir), stop_time or system.stop_time,
-                     step or system.step, event_tol, locate_events, record,
+    master = _Master(system, make_backend(backend, fmu_dir),
+                     system.stop_time if stop_time is None else stop_time,
+                     system.step if step is None else step, event_tol, locate_events, record,
                      input_overrides or {})
-    return master.execute()
+    master.progress = progress
+    try:
+        return master.execute()
+    finally:
+        if progress is not None:
+            progress.close()
 
 
 class _Watch(Watch):
@@ -98,13 +132,10 @@ class _Master:
     def __init__(self, system, backend, stop_time, step, event_tol, locate_events, record,
                  input_overrides):
         self.system, self.backend = system, backend
-        self.descriptions = backend.descriptions(system)
+        self.descriptions = check_run(system, None, stop_time, step, event_tol, backend)
         self.stop_time, self.step, self.event_tol = float(stop_time), float(step), event_tol
-        for name, value in (("stop_time", self.stop_time), ("step", self.step),
-                            ("event_tol", float(event_tol))):
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a finite number > 0 s, got {value!r}")
         self.locate_events = locate_events
+        self.progress = None
         self.overrides = input_overrides
         _check_overrides(input_overrides, system,
                          {name: backend.variables(d) for name, d in self.descriptions.items()})
@@ -268,7 +299,8 @@ class _Master:
     # .. stepping ..
     def _simulate(self) -> None:
         steps = max(1, math.ceil(self.stop_time / self.step - 1e-9))
-        time = 0.0
+        time = shown = 0.0
+        report_every = max(1, steps // 200)
         self._record(time)
         for k in range(1, steps + 1):
             grid_time = self.stop_time if k == steps else k * self.step
@@ -277,6 +309,9 @@ class _Master:
                 self._record(time)
             if self._interrupt_requested:
                 raise KeyboardInterrupt
+            if self.progress is not None and (k % report_every == 0 or k == steps):
+                self.progress.update(time - shown)
+                shown = time
 
     def _record(self, time: float) -> None:
         self.rows.append(self._select(time))

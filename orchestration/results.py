@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .outputs import atomic_file
+
 EVENT_COLUMNS = ("time", "instance", "indicator", "direction", "iterations", "rollbacks")
 
 
@@ -61,6 +63,22 @@ class CosimResult:
     def completed(self) -> bool:
         return self.stop_reason == "stop_time"
 
+    def stop_description(self) -> str:
+        """How the run ended, for people: when, and for a failure who and why (the
+        instance's own last log line)."""
+        end = float(self.data["time"][-1]) if len(self.data) else 0.0
+        if self.stop_reason == "stop_time":
+            return f"completed at t = {end:.9g} s"
+        if self.stop_reason == "interrupted":
+            return f"interrupted at t = {end:.9g} s (Ctrl-C); everything recorded is written"
+        when = end if self.failure_time is None else self.failure_time
+        who = self.failed_instance or "the master"
+        said = next((line.split(": ", 1)[-1] for line in reversed(self.failure_log)
+                     if line.strip()), "")   # the message, without "[STATUS] category: "
+        verb = "ended the run" if self.stop_reason == "terminated" else "failed"
+        reason = said or self.failure_message or self.stop_reason
+        return f"{who} {verb} at t = {when:.9g} s: {reason}"
+
     def __getitem__(self, name: str) -> np.ndarray:
         """A recorded column, e.g. ``result["plant.x"]``."""
         return self.data[name]
@@ -82,15 +100,16 @@ def write_results_csv(result: CosimResult, path) -> Path:
     path = Path(path)
     data = result.data
     formats = ["%.17g" if data.dtype[n].kind == "f" else "%d" for n in data.dtype.names]
-    np.savetxt(path, data, fmt=formats, delimiter=",", header=",".join(data.dtype.names),
-               comments="")
+    with atomic_file(path) as stream:
+        np.savetxt(stream, data, fmt=formats, delimiter=",", header=",".join(data.dtype.names),
+                   comments="")
     return path
 
 
 def write_events_csv(result: CosimResult, path) -> Path:
     """Write the event log with the header ``time,instance,indicator,direction,iterations,rollbacks``."""
     path = Path(path)
-    with path.open("w", newline="") as stream:
+    with atomic_file(path, newline="") as stream:
         writer = csv.writer(stream, lineterminator="\n")
         writer.writerow(EVENT_COLUMNS)
         writer.writerows(event.as_row() for event in result.events)
@@ -98,7 +117,8 @@ def write_events_csv(result: CosimResult, path) -> Path:
 
 
 def write_outputs(result: CosimResult, out_dir) -> tuple[Path, Path]:
-    """Write ``results.csv`` and ``events.csv`` into ``out_dir`` (created if needed)."""
+    """Write ``results.csv`` and ``events.csv`` into ``out_dir`` (created if needed), each
+    file atomically (orchestration.outputs)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     return (write_results_csv(result, out_dir / "results.csv"),

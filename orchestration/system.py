@@ -24,6 +24,8 @@ from xml.etree import ElementTree as ET
 
 from fmpy import read_model_description
 
+from plant.component import POSITIVE, ParameterError, Range
+
 ALGORITHMS = ("gauss-seidel", "jacobi")
 EVENT_KINDS = ("indicator", "discrete")
 DIRECTIONS = (-1, 0, 1)
@@ -127,9 +129,10 @@ class System:
 
     def to_json(self, path=None) -> str:
         """The system as JSON text; also written to ``path`` when given."""
-        text = json.dumps(self.to_dict(), indent=2) + "\n"
+        text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
         if path is not None:
-            Path(path).write_text(text)
+            from .outputs import write_text
+            write_text(path, text)
         return text
 
     def check_fmus(self, fmu_dir=None) -> dict:
@@ -162,31 +165,145 @@ def split_name(qualified: str) -> tuple[str, str]:
     return instance, variable
 
 
-def system_from_dict(data: dict, base_dir=None) -> System:
-    """Build a System from the JSON form (see the module docstring)."""
+SYSTEM_KEYS = ("name", "description", "components", "connections", "events", "ordering",
+               "algorithm", "step", "stop_time")
+#: valid communication step and stop time of a run (s), for system files and CLI flags
+STEP_RANGE = STOP_TIME_RANGE = POSITIVE
+
+
+class SystemFileError(ParameterError):
+    """A system file that cannot be read or does not describe a system; the message names
+    the file and the field."""
+
+
+def system_from_dict(data, base_dir=None, source: str = "system") -> System:
+    """Build a System from the JSON form (see the module docstring); every field's type is
+    checked and an unknown key refused (a misspelt key would otherwise be ignored).
+    ``source`` names the file in messages."""
+    fields = _Fields(source)
+    fields.require(isinstance(data, dict), "", f"must be a JSON object, not {_kind(data)}")
+    unknown = [key for key in data if key not in SYSTEM_KEYS]
+    fields.require(not unknown, unknown[0] if unknown else "",
+                   f"is not a system field (fields: {', '.join(SYSTEM_KEYS)})")
+    components = []
+    listed = fields.items(data, "components", required=True)
+    fields.require(bool(listed), "components", "must list at least one instance")
+    for k, c in enumerate(listed):
+        where = f"components[{k}]"
+        parameters = fields.mapping(c, "parameters", where)
+        for key, value in parameters.items():
+            fields.require(isinstance(value, (int, float, str)), f"{where}.parameters.{key}",
+                           f"must be a number, boolean or string, not {_kind(value)}")
+        components.append(Component(fields.text(c, "name", where), fields.text(c, "fmu", where),
+                                    dict(parameters)))
+    connections = [Connection(fields.text(c, "from", f"connections[{k}]"),
+                              fields.text(c, "to", f"connections[{k}]"))
+                   for k, c in enumerate(fields.items(data, "connections"))]
+    events = []
+    for k, e in enumerate(fields.items(data, "events")):
+        where = f"events[{k}]"
+        events.append(EventSpec(
+            fields.text(e, "instance", where), fields.text(e, "variable", where),
+            fields.choice(e, "direction", where, DIRECTIONS, 0),
+            fields.choice(e, "kind", where, EVENT_KINDS, "indicator"),
+            fields.text(e, "hint", where) if e.get("hint") is not None else None))
+    ordering = None
+    if data.get("ordering") is not None:
+        ordering = fields.items(data, "ordering")
+        for k, name in enumerate(ordering):
+            fields.require(isinstance(name, str), f"ordering[{k}]",
+                           f"must be an instance name, not {_kind(name)}")
     try:
-        return System(
-            name=data["name"],
-            components=[Component(c["name"], c["fmu"], dict(c.get("parameters", {})))
-                        for c in data["components"]],
-            connections=[Connection(c["from"], c["to"]) for c in data.get("connections", [])],
-            events=[EventSpec(e["instance"], e["variable"], e.get("direction", 0),
-                              e.get("kind", "indicator"), e.get("hint"))
-                    for e in data.get("events", [])],
-            ordering=data.get("ordering"),
-            algorithm=data.get("algorithm", "gauss-seidel"),
-            step=float(data.get("step", 1e-3)),
-            stop_time=float(data.get("stop_time", 1.0)),
-            base_dir=Path(base_dir) if base_dir is not None else None,
-        )
-    except KeyError as missing:
-        raise ValueError(f"system description lacks the key {missing}") from None
+        return System(name=fields.text(data, "name"), components=components,
+                      connections=connections, events=events, ordering=ordering,
+                      algorithm=fields.choice(data, "algorithm", "", ALGORITHMS,
+                                              "gauss-seidel"),
+                      step=fields.number(data, "step", STEP_RANGE, 1e-3),
+                      stop_time=fields.number(data, "stop_time", STOP_TIME_RANGE, 1.0),
+                      base_dir=Path(base_dir) if base_dir is not None else None)
+    except SystemFileError:
+        raise
+    except ValueError as error:
+        raise SystemFileError(f"{source}: {error}") from None
+
+
+class _Fields:
+    """Typed access to the fields of a system's JSON form, each failure a SystemFileError
+    naming the file and the field's path."""
+
+    def __init__(self, source: str):
+        self.source = source
+
+    def require(self, condition: bool, path: str, message: str) -> None:
+        if not condition:
+            raise SystemFileError(f"{self.source}: {repr(path) + ' ' if path else ''}{message}")
+
+    def _get(self, data, key: str, where: str, required: bool):
+        path = f"{where}.{key}" if where else key
+        self.require(isinstance(data, dict), where, f"must be a JSON object, not {_kind(data)}")
+        self.require(key in data or not required, path, "is missing")
+        return data.get(key), path
+
+    def text(self, data, key: str, where: str = "") -> str:
+        value, path = self._get(data, key, where, required=True)
+        self.require(isinstance(value, str) and value != "", path,
+                     f"must be a non-empty string, not {_kind(value)}")
+        return value
+
+    def items(self, data, key: str, required: bool = False) -> list:
+        value, path = self._get(data, key, "", required)
+        if value is None and not required:
+            return []
+        self.require(isinstance(value, list), path, f"must be a JSON list, not {_kind(value)}")
+        return value
+
+    def mapping(self, data, key: str, where: str) -> dict:
+        value, path = self._get(data, key, where, required=False)
+        if value is None:
+            return {}
+        self.require(isinstance(value, dict), path, f"must be a JSON object, not {_kind(value)}")
+        return value
+
+    def choice(self, data, key: str, where: str, choices: tuple, default):
+        value, path = self._get(data, key, where, required=False)
+        if key not in data:
+            return default
+        self.require(not isinstance(value, bool) and value in choices, path,
+                     f"= {value!r} is not one of {', '.join(map(repr, choices))}")
+        return value
+
+    def number(self, data, key: str, valid, default: float) -> float:
+        value, path = self._get(data, key, "", required=False)
+        if key not in data:
+            return default
+        try:
+            return float(valid.check(repr(path), value, what=""))
+        except ParameterError as error:
+            raise SystemFileError(f"{self.source}: {error}") from None
+
+
+def _kind(value) -> str:
+    """What a JSON value is, for messages."""
+    if value is None:
+        return "null"
+    return {bool: "a boolean", int: "a number", float: "a number", str: "a string",
+            list: "a list", dict: "an object"}.get(type(value), type(value).__name__)
 
 
 def load_system(path) -> System:
     """Read a system JSON file; FMU paths are relative to its folder."""
     path = Path(path)
-    return system_from_dict(json.loads(path.read_text()), base_dir=path.parent)
+    source = f"system file {path}"
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise SystemFileError(f"{source}: cannot be read "
+                              f"({getattr(error, 'strerror', None) or error})") from None
+    try:   # NaN and Infinity are read (as Python's json writes them) and refused by field
+        data = json.loads(text)
+    except ValueError as error:
+        raise SystemFileError(f"{source}: not valid JSON ({error})") from None
+    return system_from_dict(data, base_dir=path.parent, source=source)
 
 
 def check_structure(system: System) -> None:
@@ -195,16 +312,21 @@ def check_structure(system: System) -> None:
     duplicates = {n for n in names if names.count(n) > 1}
     if duplicates:
         raise ValueError(f"system {system.name!r}: duplicate instance names {sorted(duplicates)}")
-    if any("." in n or not n for n in names):
-        raise ValueError(f"system {system.name!r}: instance names must be non-empty, without '.'")
+    for name in names:
+        if "." in name or not name:
+            raise ValueError(f"system {system.name!r}: instance name {name!r} must be "
+                             f"non-empty, without '.'")
     if sorted(system.ordering) != sorted(names):
         raise ValueError(f"system {system.name!r}: ordering {system.ordering} must list "
                          f"each of {names} once")
     if system.algorithm not in ALGORITHMS:
         raise ValueError(f"system {system.name!r}: algorithm {system.algorithm!r} "
                          f"is not one of {ALGORITHMS}")
-    if not system.step > 0 or not system.stop_time > 0:
-        raise ValueError(f"system {system.name!r}: step and stop_time must be positive")
+    STEP_RANGE.check("step", system.step, what="")
+    STOP_TIME_RANGE.check("stop_time", system.stop_time, what="")
+    if system.step > system.stop_time:
+        raise ValueError(f"step = {system.step!r} s is larger than stop_time = "
+                         f"{system.stop_time!r} s")
     targets = [c.target for c in system.connections]
     for connection in system.connections:
         for instance in (connection.source_instance, connection.target_instance):
@@ -237,8 +359,12 @@ def _event_to_dict(event: EventSpec) -> dict:
 def _read_description(system: System, component: Component, fmu_dir):
     path = system.fmu_path(component, fmu_dir)
     if not path.is_file():
-        raise ValueError(f"instance {component.name!r}: FMU file {str(path)!r} not found")
-    return read_model_description(str(path))
+        raise ParameterError(f"instance {component.name!r}: FMU file {str(path)!r} not found")
+    try:
+        return read_model_description(str(path))
+    except Exception as error:     # not a zip, truncated, no or a broken modelDescription
+        raise ParameterError(f"instance {component.name!r}: {str(path)!r} is not a readable "
+                             f"FMU ({type(error).__name__}: {error})") from None
 
 
 def _lookup(variables: dict, instance: str, name: str, what: str):
@@ -248,11 +374,40 @@ def _lookup(variables: dict, instance: str, name: str, what: str):
 
 
 def _check_parameters(component: Component, variables: dict) -> None:
-    for name in component.parameters:
-        variable = _lookup(variables, component.name, name, f"parameter {component.name}.{name}")
+    for name, value in component.parameters.items():
+        qualified = f"{component.name}.{name}"
+        variable = _lookup(variables, component.name, name, f"parameter {qualified}")
         if variable.causality not in ("parameter", "input"):
-            raise ValueError(f"parameter {component.name}.{name}: causality is "
-                             f"{variable.causality!r}, not parameter or input")
+            raise ParameterError(f"parameter {qualified}: causality is "
+                                 f"{variable.causality!r}, not parameter or input")
+        _check_value(qualified, variable, value)
+
+
+_JSON_TYPES = {"Real": "a number", "Integer": "an integer", "Enumeration": "an integer",
+               "Boolean": "true or false", "String": "a string"}
+
+
+def _check_value(qualified: str, variable, value) -> None:
+    """A start value of the variable's type, finite, within its declared min/max: a
+    component Variable's Range, or the strings fmpy read from a modelDescription."""
+    fmi_type = variable.type
+    is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    fits = {"Real": is_number, "Integer": is_number and float(value).is_integer(),
+            "Enumeration": is_number and float(value).is_integer(),
+            "Boolean": isinstance(value, bool) or value in (0, 1),
+            "String": isinstance(value, str)}.get(fmi_type, True)
+    if not fits:
+        raise ParameterError(f"{qualified} = {value!r}: must be {_JSON_TYPES[fmi_type]} "
+                             f"({fmi_type})")
+    if fmi_type in ("Boolean", "String"):
+        return
+    valid = getattr(variable, "valid", None)
+    if valid is not None:
+        valid.check(qualified, value, what="")
+        return
+    low, high = (None if b is None else float(b) for b in (getattr(variable, "min", None),
+                                                             getattr(variable, "max", None)))
+    Range(low, high).check(qualified, value, what="")
 
 
 def _check_connection(connection: Connection, variables: dict) -> None:

@@ -7,7 +7,12 @@ import pytest
 from fmpy.ssp.ssd import read_ssd
 
 from orchestration.cli import SYSTEMS_DIR, main
+from fmpy import read_model_description
+
+from orchestration.fmi import FmiInstance, unzipped
 from orchestration.master import run
+from orchestration.protocol import InstanceError
+from plant.component import ParameterError
 from orchestration.system import export_ssp, load_system
 
 PASSIVE = SYSTEMS_DIR / "sslip_passive.json"
@@ -79,12 +84,27 @@ def test_passive_walk_conserves_energy_across_fmus(passive_runs):
     assert np.max(np.abs(e - e[0])) / scale < 1e-8
 
 
-def test_bad_fmu_parameter_stops_cleanly_with_the_reason(fmu_dir):
+def test_bad_fmu_parameter_is_refused_before_the_run_naming_instance_and_parameter(fmu_dir):
     system = load_system(PASSIVE)
     system.component("plant").parameters["lam2"] = -0.5
-    result = run(system, fmu_dir, stop_time=0.1)
-    assert result.stop_reason == "error" and result.failed_instance == "plant"
-    assert any("lam2" in line for line in result.failure_log)
+    with pytest.raises(ParameterError, match=r"plant\.lam2 = -0\.5 is outside its valid range"):
+        run(system, fmu_dir, stop_time=0.1)
+
+
+def test_the_fmu_alone_refuses_a_bad_parameter_at_initialisation_with_its_message(fmu_dir):
+    """A host that sets lam2 < 0 anyway (no pre-flight) gets a failed initialisation whose
+    log line names the parameter and its range."""
+    instance = FmiInstance("plant", read_model_description(str(fmu_dir / "SslipPlant.fmu")),
+                           unzipped(str(fmu_dir / "SslipPlant.fmu")), rollback=False)
+    try:
+        instance.setup(0.0, 1.0)
+        instance.set_value("lam2", -0.5)
+        instance.enter_initialization()
+        with pytest.raises(InstanceError):
+            instance.exit_initialization()
+        assert any("lam2 = -0.5 is outside its valid range" in line for line in instance.log)
+    finally:
+        instance.close()
 
 
 def test_nan_input_stops_the_run_naming_the_input(fmu_dir):
