@@ -41,12 +41,13 @@ from .references import fourier_values, kernel_vector
 REGIME_OFF, REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE = 0, 1, 2, 3
 
 # Valid ranges of LawParams: the model's constants are the S-SLIP's (plant.params); the gains,
-# the zone half-width ε (eq. 17) and the damping μ >= 0; the stiffness bounds given are >= 0
+# the zone half-width ε (eq. 17) >= 0, the damping μ > 0 (with μ = 0 the inverse divides by
+# zero where a leg's stiffness has no effect, e.g. a straight leg); the stiffness bounds given are >= 0
 # and also satisfy zeta_min < zeta0 < zeta_max (checked by LawParams).
 LAW_RANGES = {**{name: SSLIP_RANGES[name] for name in ("m", "g", "lam1", "lam2", "beta0",
                                                         "zeta0")},
               "eps": NON_NEGATIVE, "kp": NON_NEGATIVE, "kd": NON_NEGATIVE, "kv": NON_NEGATIVE,
-              "mu": NON_NEGATIVE, "zeta_min": NON_NEGATIVE, "zeta_max": POSITIVE}
+              "mu": POSITIVE, "zeta_min": NON_NEGATIVE, "zeta_max": POSITIVE}
 
 # Layout of LawParams.kernel_data, the law's constants as one float vector for the kernels.
 (LAW_M, LAW_G, LAW_LAM_SQUARES, LAW_TWO_LAM_PRODUCT, LAW_LAM_PRODUCT, LAW_BETA0, LAW_ZETA0,

@@ -106,7 +106,7 @@ class System:
         for component in self.components:
             if component.name == name:
                 return component
-        raise ValueError(f"system {self.name!r}: unknown instance {name!r}")
+        raise ParameterError(f"system {self.name!r}: unknown instance {name!r}")
 
     def fmu_path(self, component: Component, fmu_dir=None) -> Path:
         """Where the component's FMU is: relative to ``fmu_dir``, else ``base_dir``."""
@@ -161,7 +161,7 @@ def split_name(qualified: str) -> tuple[str, str]:
     """Split "instance.variable" at the first dot (variables may contain dots)."""
     instance, dot, variable = qualified.partition(".")
     if not dot or not instance or not variable:
-        raise ValueError(f"{qualified!r} is not of the form 'instance.variable'")
+        raise ParameterError(f"{qualified!r} is not of the form 'instance.variable'")
     return instance, variable
 
 
@@ -311,28 +311,28 @@ def check_structure(system: System) -> None:
     names = [c.name for c in system.components]
     duplicates = {n for n in names if names.count(n) > 1}
     if duplicates:
-        raise ValueError(f"system {system.name!r}: duplicate instance names {sorted(duplicates)}")
+        raise ParameterError(f"system {system.name!r}: duplicate instance names {sorted(duplicates)}")
     for name in names:
         if "." in name or not name:
-            raise ValueError(f"system {system.name!r}: instance name {name!r} must be "
+            raise ParameterError(f"system {system.name!r}: instance name {name!r} must be "
                              f"non-empty, without '.'")
     if sorted(system.ordering) != sorted(names):
-        raise ValueError(f"system {system.name!r}: ordering {system.ordering} must list "
+        raise ParameterError(f"system {system.name!r}: ordering {system.ordering} must list "
                          f"each of {names} once")
     if system.algorithm not in ALGORITHMS:
-        raise ValueError(f"system {system.name!r}: algorithm {system.algorithm!r} "
+        raise ParameterError(f"system {system.name!r}: algorithm {system.algorithm!r} "
                          f"is not one of {ALGORITHMS}")
     STEP_RANGE.check("step", system.step, what="")
     STOP_TIME_RANGE.check("stop_time", system.stop_time, what="")
     if system.step > system.stop_time:
-        raise ValueError(f"step = {system.step!r} s is larger than stop_time = "
+        raise ParameterError(f"step = {system.step!r} s is larger than stop_time = "
                          f"{system.stop_time!r} s")
     targets = [c.target for c in system.connections]
     for connection in system.connections:
         for instance in (connection.source_instance, connection.target_instance):
             system.component(instance)
         if targets.count(connection.target) > 1:
-            raise ValueError(f"system {system.name!r}: input {connection.target} is fed by "
+            raise ParameterError(f"system {system.name!r}: input {connection.target} is fed by "
                              f"more than one connection")
     for event in system.events:
         _check_event_structure(system, event)
@@ -341,9 +341,9 @@ def check_structure(system: System) -> None:
 def _check_event_structure(system: System, event: EventSpec) -> None:
     system.component(event.instance)
     if event.kind not in EVENT_KINDS:
-        raise ValueError(f"event {event.label}: kind {event.kind!r} is not one of {EVENT_KINDS}")
+        raise ParameterError(f"event {event.label}: kind {event.kind!r} is not one of {EVENT_KINDS}")
     if event.direction not in DIRECTIONS or isinstance(event.direction, bool):
-        raise ValueError(f"event {event.label}: direction {event.direction!r} "
+        raise ParameterError(f"event {event.label}: direction {event.direction!r} "
                          f"is not one of {DIRECTIONS}")
 
 
@@ -369,7 +369,7 @@ def _read_description(system: System, component: Component, fmu_dir):
 
 def _lookup(variables: dict, instance: str, name: str, what: str):
     if name not in variables:
-        raise ValueError(f"{what}: instance {instance!r} has no variable {name!r}")
+        raise ParameterError(f"{what}: instance {instance!r} has no variable {name!r}")
     return variables[name]
 
 
@@ -417,31 +417,31 @@ def _check_connection(connection: Connection, variables: dict) -> None:
     target = _lookup(variables[connection.target_instance], connection.target_instance,
                      connection.target_variable, what)
     if source.causality != "output":
-        raise ValueError(f"{what}: {connection.source} has causality {source.causality!r}, "
+        raise ParameterError(f"{what}: {connection.source} has causality {source.causality!r}, "
                          f"not output")
     if target.causality != "input":
-        raise ValueError(f"{what}: {connection.target} has causality {target.causality!r}, "
+        raise ParameterError(f"{what}: {connection.target} has causality {target.causality!r}, "
                          f"not input")
     if source.type != target.type:
-        raise ValueError(f"{what}: type {source.type} does not match {target.type}")
+        raise ParameterError(f"{what}: type {source.type} does not match {target.type}")
     if source.type == "String":
-        raise ValueError(f"{what}: String connections are not supported")
+        raise ParameterError(f"{what}: String connections are not supported")
 
 
 def _check_event(event: EventSpec, variables: dict) -> None:
     what = f"event {event.label}"
     variable = _lookup(variables, event.instance, event.variable, what)
     if variable.causality != "output":
-        raise ValueError(f"{what}: causality is {variable.causality!r}, not output")
+        raise ParameterError(f"{what}: causality is {variable.causality!r}, not output")
     if event.kind == "indicator" and variable.type != "Real":
-        raise ValueError(f"{what}: an indicator must be Real, not {variable.type}")
+        raise ParameterError(f"{what}: an indicator must be Real, not {variable.type}")
     if event.kind == "discrete" and variable.type not in ("Integer", "Boolean", "Enumeration"):
-        raise ValueError(f"{what}: a discrete event needs an Integer or Boolean output, "
+        raise ParameterError(f"{what}: a discrete event needs an Integer or Boolean output, "
                          f"not {variable.type}")
     if event.hint is not None:
         hint = _lookup(variables, event.instance, event.hint, f"{what} hint")
         if hint.causality != "output" or hint.type != "Real":
-            raise ValueError(f"{what}: hint {event.hint!r} must be a Real output")
+            raise ParameterError(f"{what}: hint {event.hint!r} must be a Real output")
 
 
 # --- SSP export ---------------------------------------------------------------

@@ -60,16 +60,16 @@ from .biped_model import (
     BipedParams,
     leg_length,
 )
-from .dop853 import integrate, rhs_workspace, workspace
-from .component import NON_NEGATIVE, POSITIVE
-from .params import ParameterError, check_finite, check_relative
+from .dop853 import MAX_STEPS_PER_CALL, integrate, rhs_workspace, workspace
+from .component import NON_NEGATIVE, POSITIVE, ComponentError
+from .params import TOLERANCE_RANGES, ParameterError, check_finite, check_relative
 
 # "DOP853": the compiled integrator of plant/dop853.py; "scipy-DOP853": scipy's solver
 # stepped directly (no contact-change location), the reference it is checked against
 METHODS = ("DOP853", "scipy-DOP853")
 # Valid ranges of the simulator's settings and of the standing start (feet_apart is also
 # below twice the leg length, checked by standing_state)
-SOLVER_RANGES = {"rtol": POSITIVE, "atol": POSITIVE, "max_step": POSITIVE}
+SOLVER_RANGES = {**TOLERANCE_RANGES, "max_step": POSITIVE}
 STANDING_RANGES = {"feet_apart": NON_NEGATIVE, "drop": NON_NEGATIVE}
 
 # --- outputs -----------------------------------------------------------------------------
@@ -318,8 +318,11 @@ class BipedSimulator:
         reached = integrate(self.hs, self.P, t_end, self.rtol, self.atol, self.max_step,
                             self._work)
         if reached < t_end:
-            raise RuntimeError(f"biped integration failed at t = {reached!r}: step size "
-                               "below 10 ulp of t")
+            raise ComponentError(f"biped integration stalled at t = {reached!r} s: the step "
+                                 f"size fell below 10 ulp of t, or more than "
+                                 f"{MAX_STEPS_PER_CALL} steps were needed to reach "
+                                 f"{t_end!r} s (a model too stiff to follow: check the "
+                                 f"contact, gravity and inertia parameters)")
 
     def _advance_scipy(self, t_end: float):
         self.hs[H_EVENT] = math.nan
@@ -341,7 +344,7 @@ class BipedSimulator:
             h_before = solver.h_abs
             msg = solver.step()
             if solver.status == "failed":
-                raise RuntimeError(f"biped integration failed at t = {solver.t!r}: {msg}")
+                raise ComponentError(f"biped integration failed at t = {solver.t!r}: {msg}")
             # the last step was clipped to t_end: keep the unclipped size
             h_next = solver.h_abs if solver.t < t_end else max(h_before, solver.h_abs)
         self.hs[H_S:H_U] = solver.y

@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import math
 import numbers
+import re
 from operator import itemgetter
 from dataclasses import dataclass
 from typing import Any, Optional, Sequence
@@ -284,13 +285,26 @@ class Component:
         return [store[i] for i in indices]
 
     def initialize(self) -> None:
-        """Validate every parameter, build the model, compute the outputs."""
+        """Validate every parameter, build the model, compute the outputs. Values each in
+        range can still combine into a model with no finite numbers (an overflow, a division
+        by zero): that is refused naming the parameters set away from their defaults."""
         self.check_ranges()
-        self.validate()
-        self.build()
-        self.initialized = True
-        self._pending = _STEPPED
-        self._refresh()
+        try:
+            self.validate()
+            self.build()
+            self.initialized = True
+            self._pending = _STEPPED
+            self._refresh()
+        except ArithmeticError as error:
+            self.initialized = False
+            raise ParameterError(f"parameters {self._changed_parameters()} give no finite "
+                                 f"model ({type(error).__name__}: {error})") from None
+        except ParameterError as error:
+            self.initialized = False
+            if not set(re.findall(r"\w+", str(error))) & set(self.index):  # a derived value
+                raise ParameterError(f"{error} (derived from the parameters "
+                                     f"{self._changed_parameters()})") from None
+            raise
 
     def do_step(self, t: float, h: float) -> bool:
         """Advance over [t, t + h] with the inputs held; False if the model stopped (the
@@ -318,6 +332,11 @@ class Component:
         values, self.time, self.initialized, self._pending, self._awaiting_inputs, model = state
         self.values[:] = values
         self.restore_model_state(model)
+
+    def _changed_parameters(self) -> str:
+        changed = [v.name for i, v in enumerate(self.variables)
+                   if v.causality == PARAMETER and self.values[i] != v.start]
+        return ", ".join(changed) or "(the defaults)"
 
     def check_ranges(self) -> None:
         """ParameterError for the first parameter outside its declared :class:`Range`."""

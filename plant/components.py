@@ -107,7 +107,7 @@ class SslipPlantComponent(Component):
         real("alpha0_init", PARAMETER, "rad",
              "angle of attack of the first touch-down, (0, pi/2)", SLOW_GAIT_START.alpha0,
              valid=ALPHA0_RANGE),
-        real("rtol", PARAMETER, "1", "relative tolerance of the internal DOP853 integrator, > 0",
+        real("rtol", PARAMETER, "1", "relative tolerance of the internal DOP853 integrator, in (0, 1)",
              1e-10, valid=SSLIP_SOLVER_RANGES["rtol"]),
         real("atol", PARAMETER, "1", "absolute tolerance of the internal DOP853 integrator, > 0",
              1e-12, valid=SSLIP_SOLVER_RANGES["atol"]),

@@ -150,12 +150,16 @@ def locate_contact_change(foot, h, ga, gb, s, f, P, u, rtol, atol, K, s_trial, t
     return b
 
 
+MAX_STEPS_PER_CALL = 100_000   # per communication step (typically a few)
+
+
 @njit(cache=True)
 def integrate(hs, P, t_end, rtol, atol, max_step, work):
     """Advance hs (layout H_* of plant.biped_model) from its time to t_end with the inputs it
     holds, landing a step on every contact change (hs[H_EVENT]: the last one's time, NaN if
     none); ``work``: :func:`workspace`. Returns the time reached: t_end, or less if the step
-    size underflowed (hs is then left unchanged)."""
+    size underflowed or more than MAX_STEPS_PER_CALL steps were needed (hs is then left
+    unchanged)."""
     s = work[W_S:W_S + NS]
     for i in range(NS):
         s[i] = hs[H_S + i]
@@ -200,6 +204,8 @@ def integrate(hs, P, t_end, rtol, atol, max_step, work):
         # the next size; a step cut short at t_end keeps the size tried before the cut
         h = h_abs if h_try < h_abs else min(h_try * grow, max_step)
         steps += 1
+        if steps > MAX_STEPS_PER_CALL:
+            return t            # a model too stiff to follow: a stall, not a run
         if steps == 1:          # the first step of a call, and the sizes after it
             h_first = h
             h = max(h, h_later)

@@ -62,6 +62,8 @@ def check_relative(name: str, value, low=None, high=None, open_low: bool = False
 # components' variables (and so the FMUs' min/max) and the CLI flags.
 BETA0_RANGE = between(0.0, math.pi, True, True)       # knee rest angle, (0, 180) deg
 ALPHA0_RANGE = between(0.0, math.pi / 2, True, True)  # angle of attack, (0, 90) deg
+# integrator tolerances of the plants (a relative tolerance of 1 or more accepts anything)
+TOLERANCE_RANGES = {"rtol": between(0.0, 1.0, True, True), "atol": POSITIVE}
 ZETA_N_RANGE = POSITIVE    # normalised knee stiffness ζ̃ = ζ0 / (m g L0), eq. (7)
 FROUDE_RANGE = POSITIVE    # average Froude number of a gait
 # beta_fall: a knee angle, (0, pi) here and below beta0 (checked by SslipParams)

@@ -16,12 +16,12 @@ import numpy as np
 
 from . import sslip_kernel as k
 from .codes import LEFT, LEGS, RIGHT
-from .component import POSITIVE, one_of
-from .params import VLO_START_RANGES, SslipParams, check_alpha0, check_finite, check_positive
+from .component import one_of
+from .params import TOLERANCE_RANGES, VLO_START_RANGES, SslipParams, check_alpha0, check_finite, check_positive
 
 HALF_PI = 0.5 * math.pi
 # Valid ranges of the simulator's settings: the DOP853 tolerances and the start's stance leg
-SOLVER_RANGES = {"rtol": POSITIVE, "atol": POSITIVE}
+SOLVER_RANGES = TOLERANCE_RANGES
 STANCE_LEG_RANGE = one_of(LEFT, RIGHT, labels=LEGS)
 _RUNNING_PHASES = (k.PHASE_SS, k.PHASE_DS)
 

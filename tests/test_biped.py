@@ -267,7 +267,7 @@ def test_motor_limits():
     (lambda: ContactParams(n=5.0), ("contact.n", "[1, 3]")),
     (lambda: ContactParams(mu=-0.1), ("contact.mu", "[0, inf)")),
     (lambda: DcMotorParams(efficiency=1.5), ("motor.efficiency", "(0, 1]")),
-    (lambda: BipedSimulator.standing(BipedParams(), rtol=0.0), ("rtol", "(0, inf)")),
+    (lambda: BipedSimulator.standing(BipedParams(), rtol=0.0), ("rtol", "(0, 1)")),
     (lambda: BipedSimulator.standing(BipedParams(), method="Euler"),
      ("method", "'DOP853', 'scipy-DOP853'")),
     (lambda: standing_state(BipedParams(), feet_apart=3.0), ("feet_apart", "[0,")),
