@@ -87,17 +87,21 @@ def build_fmu(name: str, script: str | Path, packages: Iterable[str], dest: str 
     """Build one FMU ``dest/<name>.fmu`` from ``script``, vendoring ``packages`` of the project."""
     dest = Path(dest)
     dest.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"vskwalk_{name}_") as staging:
+    # built beside its destination and renamed into place: a reader (or a second build)
+    # never sees half an FMU
+    with tempfile.TemporaryDirectory(prefix=f"vskwalk_{name}_") as staging, \
+            tempfile.TemporaryDirectory(prefix=f".{name}-", dir=dest) as built:
         staged_script, vendored = stage_sources(name, Path(script), packages, Path(staging))
         if name in FMU_RESOURCES:
             FMU_RESOURCES[name](vendored)
         with _isolated_imports(staged_script.stem, vendored.name):
-            fmu = Path(FmuBuilder.build_FMU(staged_script, dest, project_files=[vendored]))
-    if fmu.name != f"{name}.fmu":
-        fmu.unlink()
-        raise BuildError(f"{script} defines model {fmu.stem!r}, expected class {name!r}")
-    make_zip_reproducible(fmu)
-    return fmu
+            fmu = Path(FmuBuilder.build_FMU(staged_script, built, project_files=[vendored]))
+        if fmu.name != f"{name}.fmu":
+            raise BuildError(f"{script} defines model {fmu.stem!r}, expected class {name!r}")
+        make_zip_reproducible(fmu)
+        target = dest / fmu.name
+        os.replace(fmu, target)
+        return target
 
 
 # --- the content-addressed cache of built FMUs ----------------------------------------------
