@@ -259,8 +259,13 @@ def fmus_for(fmu_dir: Path | None) -> Path:
         if not any(fmu_dir.glob("*.fmu")):
             raise ParameterError(f"--fmu-dir {fmu_dir}: holds no .fmu files")
         return fmu_dir
-    from fmus.build import cached_fmus
-    return cached_fmus()
+    from fmus.build import cache_root, cached_fmus
+    try:
+        return cached_fmus()
+    except OSError as error:
+        raise ParameterError(f"VSKWALK_CACHE {cache_root()}: the FMUs cannot be built there "
+                             f"({error.strerror or error}); set VSKWALK_CACHE to a writable "
+                             f"folder or give --fmu-dir") from None
 
 
 def add_cosim_args(p: argparse.ArgumentParser):
@@ -382,6 +387,9 @@ def cmd_gait_switch(args):
         except (CosimInterrupted, CosimError) as stopped:
             result = stopped.result
         write_outputs(result, args.output)
+        if len(result.data) < 2:     # it never stepped: nothing to plot or summarise
+            print(f"vskwalk gait-switch: {result.stop_description()}", file=sys.stderr)
+            return exit_code(result.stop_reason)
         gs.plot_figures(result, args.output, scenario.switch_x)
     summary = gs.summarize(result, scenario)
     print(json_text(summary, indent=2) if args.json else

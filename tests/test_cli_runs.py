@@ -144,3 +144,13 @@ def test_progress_bar_only_on_a_terminal(monkeypatch):
 def test_cli_exit_codes_follow_the_stop_reason():
     assert [cli.exit_code(r) for r in ("stop_time", "interrupted", "terminated", "error",
                                        "no_reference")] == [0, 130, 3, 3, 3]
+
+
+def test_an_unusable_fmu_cache_is_refused_naming_it(tmp_path, monkeypatch, capsys):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("VSKWALK_CACHE", str(blocker / "cache"))
+    code = main(["gait-switch", *SHORT, "--output", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("vskwalk gait-switch: error: VSKWALK_CACHE")
+    assert not (tmp_path / "out").exists()
