@@ -521,9 +521,14 @@ BIPED_INTEGER_OUTPUTS = {"phase": "1 single support, 2 double support, 3 flight,
                          "stance_leg": "stance leg (SS) / trailing leg (DS): 0 left, 1 right",
                          "leading_leg": "leading leg in DS, -1 otherwise"}
 BIPED_BOOLEAN_OUTPUTS = ("contact_left", "contact_right", "stick_left", "stick_right")
-# outputs that follow the inputs within a step (the rest are functions of the state)
-BIPED_FEEDTHROUGH = ("E_spring", "E_total", "knee_torque_left", "knee_torque_right",
-                     "hip_torque", "hip_power", "hip_current", "hip_voltage", "hip_power_elec")
+# the outputs that follow inputs within a step, and those inputs (the rest are functions of
+# the state): the knee springs' energy (eq. (14)) and torques, and the hip motor's outputs
+_KNEE_SPRING_INPUTS = ("zeta_left", "zeta_right", "beta_eq_left", "beta_eq_right")
+BIPED_FEEDTHROUGH = {
+    "E_spring": _KNEE_SPRING_INPUTS, "E_total": _KNEE_SPRING_INPUTS,
+    **{f"knee_torque_{leg}": (f"zeta_{leg}", f"beta_eq_{leg}") for leg in LEGS},
+    **{name: ("hip_torque_cmd",) for name in ("hip_torque", "hip_power", "hip_current",
+                                              "hip_voltage", "hip_power_elec")}}
 
 
 def _biped_unit(name: str) -> str:
@@ -544,7 +549,7 @@ def _biped_outputs() -> tuple:
         else:
             declared.append(real(name, OUTPUT, _biped_unit(name), name.replace("_", " ") +
                                  " (docs/biped.md)",
-                                 depends_on=inputs if name in BIPED_FEEDTHROUGH else ()))
+                                 depends_on=BIPED_FEEDTHROUGH.get(name, ())))
     return tuple(declared)
 
 
