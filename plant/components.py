@@ -531,6 +531,49 @@ BIPED_FEEDTHROUGH = {
                                               "hip_voltage", "hip_power_elec")}}
 
 
+# what each output is (docs/biped.md); "{leg}" in a per-leg output's text names its leg
+BIPED_DESCRIPTIONS = {
+    "x": "hip joint position, forward", "y": "hip joint height above the ground",
+    "vx": "hip forward velocity", "vy": "hip vertical velocity",
+    "theta": "absolute angle of the {leg} upper leg from the downward vertical, positive "
+             "with its knee ahead of the hip",
+    "beta": "interior angle of the {leg} knee (pi: straight)",
+    "dtheta": "rate of theta_{leg}", "dbeta": "rate of beta_{leg}",
+    "hip_angle": "hip angle theta_right - theta_left, driven by the hip motor",
+    "dhip_angle": "rate of the hip angle",
+    "alpha": "angle of attack of the {leg} virtual leg, atan2(y - foot_y_{leg}, c_{leg} - x) "
+             "(S-SLIP convention)",
+    "L": "length of the {leg} virtual leg, hip to foot (eq. (3))",
+    "c": "forward position of the {leg} foot", "foot_y": "height of the {leg} foot",
+    "contact": "the {leg} foot is in contact (its contact function <= 0)",
+    "Fn": "normal (Hunt-Crossley) contact force on the {leg} foot",
+    "Ft": "tangential (friction) contact force on the {leg} foot",
+    "stick": "the {leg} foot sticks (friction inside the cone)",
+    "E_kin": "kinetic energy", "E_grav": "gravitational potential energy",
+    "E_spring": "energy in both knee springs, sum of 1/2 zeta (beta_eq - beta)^2 (eq. (14))",
+    "E_contact": "energy in the contact springs (normal and stick)",
+    "E_total": "E_kin + E_grav + E_spring + E_contact",
+    "hip_torque": "hip motor torque at the joint (the command as the motor limits it)",
+    "hip_power": "mechanical hip power, hip_torque * dhip_angle",
+    "hip_current": "hip motor current", "hip_voltage": "hip motor terminal voltage",
+    "hip_power_elec": "electrical power of the hip motor",
+    "knee_torque": "torque on the {leg} knee: spring, viscous friction and end stops",
+    "ev_touchdown": "event indicator: the larger of the feet's contact functions; falls "
+                    "through 0 at a touch-down that starts double support",
+    "ev_liftoff": "event indicator: the larger of the feet's contact functions; rises "
+                  "through 0 at a lift-off that ends double support",
+    "event_time": "time of the last contact change located inside the last step (NaN: none)",
+}
+
+
+def _biped_description(name: str) -> str:
+    for leg in LEGS:
+        base = name.removesuffix(f"_{leg}")
+        if base != name and base in BIPED_DESCRIPTIONS:
+            return BIPED_DESCRIPTIONS[base].format(leg=leg)
+    return BIPED_DESCRIPTIONS[name]
+
+
 def _biped_unit(name: str) -> str:
     matches = [prefix for prefix in BIPED_UNITS if name.startswith(prefix)]
     return BIPED_UNITS[max(matches, key=len)] if matches else "1"
@@ -543,12 +586,11 @@ def _biped_outputs() -> tuple:
         if name in inputs:
             continue   # inputs echoed by the model
         if name in BIPED_BOOLEAN_OUTPUTS:
-            declared.append(boolean(name, OUTPUT, name.replace("_", " ")))
+            declared.append(boolean(name, OUTPUT, _biped_description(name)))
         elif name in BIPED_INTEGER_OUTPUTS:
             declared.append(integer(name, OUTPUT, BIPED_INTEGER_OUTPUTS[name]))
         else:
-            declared.append(real(name, OUTPUT, _biped_unit(name), name.replace("_", " ") +
-                                 " (docs/biped.md)",
+            declared.append(real(name, OUTPUT, _biped_unit(name), _biped_description(name),
                                  depends_on=BIPED_FEEDTHROUGH.get(name, ())))
     return tuple(declared)
 

@@ -58,3 +58,12 @@ def test_declared_feedthrough_is_exact(model):
                 seen[output].add(variable.name)
     assert seen == declared, {name: sorted(declared[name] - seen[name]) for name in declared
                               if declared[name] != seen[name]}
+
+
+@pytest.mark.parametrize("model", sorted(COMPONENTS))
+def test_every_variable_is_described_beyond_its_name(model):
+    cls = COMPONENTS[model]
+    bare = [v.name for v in cls.variables
+            if v.description.strip().lower() in (v.name.lower(), v.name.replace("_", " ").lower())
+            or len(v.description.split()) < 2]
+    assert not bare, f"{model}: descriptions that only repeat the name: {bare}"
