@@ -450,6 +450,8 @@ SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
 MASTER_ANNOTATION = "org.vskwalk.master"
+OSP_ANNOTATION = "com.opensimulationplatform"
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 MASTER_NS = "urn:vskwalk:master"
 CONNECTOR_KINDS = {"input": "input", "output": "output", "parameter": "parameter"}
 
@@ -488,6 +490,7 @@ def _ssd_bytes(system: System, descriptions: dict) -> bytes:
     ET.register_namespace("ssc", SSC_NS)
     ET.register_namespace("ssv", SSV_NS)
     ET.register_namespace("vsk", MASTER_NS)
+    ET.register_namespace("osp", OSP_NS)
     root = ET.Element(f"{{{SSD_NS}}}SystemStructureDescription", version="1.0", name=system.name)
     ssd_system = ET.SubElement(root, f"{{{SSD_NS}}}System", name=system.name)
     elements = ET.SubElement(ssd_system, f"{{{SSD_NS}}}Elements")
@@ -499,8 +502,14 @@ def _ssd_bytes(system: System, descriptions: dict) -> bytes:
             ET.SubElement(connections, f"{{{SSD_NS}}}Connection",
                           startElement=c.source_instance, startConnector=c.source_variable,
                           endElement=c.target_instance, endConnector=c.target_variable)
-    ET.SubElement(root, f"{{{SSD_NS}}}DefaultExperiment", startTime="0.0",
-                  stopTime=repr(system.stop_time))
+    experiment = ET.SubElement(root, f"{{{SSD_NS}}}DefaultExperiment", startTime="0.0",
+                               stopTime=repr(system.stop_time))
+    # libcosim reads the step from this OSP annotation (without it, and without a step
+    # passed to it, libcosimpy's from_ssp_file crashes)
+    osp = ET.SubElement(ET.SubElement(ET.SubElement(experiment, f"{{{SSD_NS}}}Annotations"),
+                                      f"{{{SSC_NS}}}Annotation", type=OSP_ANNOTATION),
+                        f"{{{OSP_NS}}}Algorithm")
+    ET.SubElement(osp, f"{{{OSP_NS}}}FixedStepAlgorithm", baseStepSize=repr(system.step))
     _add_master_annotation(root, system)
     return ET.tostring(root, encoding="utf-8", xml_declaration=True)
 
@@ -519,13 +528,18 @@ def _add_component(elements, component: Component, description) -> None:
         _add_parameter_binding(node, component, description)
 
 
+#: the name of every component's ParameterSet: hosts that treat set names as alternatives
+#: for the whole system (ecos) then apply all of them together
+PARAMETER_SET = "parameters"
+
+
 def _add_parameter_binding(node, component: Component, description) -> None:
     types = {v.name: v.type for v in description.modelVariables}
     bindings = ET.SubElement(node, f"{{{SSD_NS}}}ParameterBindings")
     binding = ET.SubElement(bindings, f"{{{SSD_NS}}}ParameterBinding")
     values = ET.SubElement(binding, f"{{{SSD_NS}}}ParameterValues")
     parameter_set = ET.SubElement(values, f"{{{SSV_NS}}}ParameterSet", version="1.0",
-                                  name=component.name)
+                                  name=PARAMETER_SET)
     parameters = ET.SubElement(parameter_set, f"{{{SSV_NS}}}Parameters")
     for name, value in component.parameters.items():
         parameter = ET.SubElement(parameters, f"{{{SSV_NS}}}Parameter", name=name)

@@ -10,6 +10,7 @@ master passes direct feedthrough on at the communication point (an exchange afte
 step), the ideal actuator's path has one step less delay than in libcosim; the test then
 gives our master a source delayed by one step. See docs/libcosim.md.
 """
+import json
 from pathlib import Path
 
 import numpy as np
@@ -222,3 +223,43 @@ def test_stiffness_sine_is_a_sample_at_the_end_of_each_step(sine_fmu_dir):
     shifted = np.maximum(delayed["time"] - 0.02, 0.0)
     np.testing.assert_allclose(delayed["zeta_cmd_left"], ZETA0 + 20.0 * np.sin(OMEGA * shifted),
                                rtol=0, atol=1e-12)
+
+
+SSP_RUN = """
+import json, os, sys
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimObserver import CosimObserver
+execution = CosimExecution.from_ssp_file(ssp_path=sys.argv[1])   # no step: the SSP's own
+observer = CosimObserver.create_last_value()
+execution.add_observer(observer=observer)
+slaves = {s.name.decode(): s.index for s in execution.slave_infos()}
+execution.simulate_until(target_time=int(round(float(sys.argv[2]) * 1e9)))
+plant = slaves["plant"]
+refs = {v.name.decode(): v.reference for v in execution.slave_variables(slave_index=plant)}
+print(json.dumps(observer.last_real_values(slave_index=plant,
+                                           variable_references=[refs["x"], refs["y"]])))
+sys.stdout.flush()
+os._exit(0)
+"""
+
+
+def test_an_exported_ssp_runs_in_libcosim_from_its_own_step_and_parameters(fmu_dir, tmp_path):
+    """libcosim reads the step size from the SSP's OSP annotation and applies every
+    component's parameters; its Jacobi run matches the master's Jacobi run."""
+    import subprocess
+    import sys
+
+    from orchestration.cli import SYSTEMS_DIR
+    from orchestration.system import export_ssp, load_system
+
+    system = load_system(SYSTEMS_DIR / "sslip_passive.json")
+    ssp = export_ssp(system, fmu_dir, tmp_path / "sslip_passive.ssp")
+    done = subprocess.run([sys.executable, "-c", SSP_RUN, str(ssp), "1.0"], capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    x, y = json.loads(done.stdout.strip().splitlines()[-1])
+    system.algorithm = "jacobi"
+    reference = run(system, stop_time=1.0, backend="local", locate_events=False)
+    assert x == pytest.approx(reference["plant.x"][-1], abs=1e-9)
+    assert y == pytest.approx(reference["plant.y"][-1], abs=1e-9)
+    assert abs(x - 0.8094) < 1e-3      # the parameters were applied (defaults give another x)
