@@ -388,7 +388,19 @@ def reference_from_record(record: dict) -> FourierReference:
                 isinstance(c, (int, float)) and not isinstance(c, bool) for c in value):
             raise ParameterError(f"reference {key} must be a list of numbers, got "
                                  f"{json.dumps(value)[:60]}")
-    return FourierReference(np.array(record["y_coef"], float), np.array(record["v_coef"], float),
+    for key, kinds in _OPTIONAL_KEYS.items():
+        value = record.get(key)
+        if key in record and (not isinstance(value, kinds)
+                              or isinstance(value, bool) and bool not in kinds):
+            names = dict.fromkeys(_KIND_NAMES[kind] for kind in kinds)
+            raise ParameterError(f"reference {key} = {json.dumps(value)[:40]} must be "
+                                 f"{' or '.join(names)}")
+    try:
+        y_coef, v_coef = np.array(record["y_coef"], float), np.array(record["v_coef"], float)
+    except OverflowError:
+        raise ParameterError("reference y_coef/v_coef hold a number too large for a "
+                             "float") from None
+    return FourierReference(y_coef, v_coef,
                             record["step_length"], record["alpha0"], record["L0"],
                             _or_nan(record.get("y_fit_error")),
                             _or_nan(record.get("v_fit_error")), record.get("name", ""),
@@ -397,6 +409,12 @@ def reference_from_record(record: dict) -> FourierReference:
 
 
 _RECORD_KEYS = ("y_coef", "v_coef", "step_length", "alpha0", "L0")   # the required ones
+# the optional ones and the JSON types they may take
+_OPTIONAL_KEYS = {"name": (str,), "clamp_phase": (bool,), "y_fit_error": (int, float, type(None)),
+                  "v_fit_error": (int, float, type(None)), "v_jump": (int, float),
+                  "v_jump_phase": (int, float), "v_jump_width": (int, float)}
+_KIND_NAMES = {str: "a string", bool: "true or false", int: "a number", float: "a number",
+               type(None): "null"}
 
 
 def _or_nan(value) -> float:

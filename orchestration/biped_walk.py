@@ -33,6 +33,7 @@ from .results import CosimResult, write_outputs
 from .system import EventSpec, system_from_dict
 
 PASSIVE_STOP = 8.0
+STEP = 1e-3          # communication step of the biped systems (s)
 WALK_STOP = 20.0
 # touch-downs and lift-offs: the contact gaps' zero crossings, as the system file declares them
 BIPED_EVENTS = (EventSpec("plant", "ev_touchdown", -1, hint="event_time"),
@@ -92,7 +93,7 @@ def reference_json(reference: FourierReference | None) -> str:
 
 
 def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STOP,
-                 step: float = 1e-3, start: Start = PASSIVE_START,
+                 step: float = STEP, start: Start = PASSIVE_START,
                  params: BipedParams | None = None, vsa: dict | None = None):
     """The three-FMU system of the biped experiments (instance names of the contract), the
     plant started at :func:`start_state`; ``vsa`` (VsaParams overrides) selects the vsaUT-II
@@ -188,9 +189,10 @@ def _without_reference(passive, system, out: Path, fmu_dir, reference_step: int,
     system.to_json(out / "system.json")
     summary = summarize(passive)
     summary.update(stop_reason="no_reference", co_simulated=fmu_dir is not None,
-                   message=f"the passive run walked {walked} full steps, so no reference "
-                           f"could be fitted to step {reference_step} (--reference-step must "
-                           f"be below {walked}; a longer --stop-time walks more steps)")
+                   message=f"the passive run walked {max(walked, 0)} full steps, so no "
+                           f"reference could be fitted to step {reference_step} "
+                           + (f"(--reference-step must be below {walked}; " if walked > 0
+                              else "(") + "a longer --stop-time walks more steps)")
     write_json(out / "summary.json", summary)
     return summary
 
@@ -239,7 +241,7 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     elif passive is not None:
         ff = footfalls(passive.data)
         walked = len(ff) - 1
-        if not 0 <= reference_step < walked:
+        if not 0 <= reference_step < max(walked, 0):
             return _without_reference(passive, system, out, fmu_dir, reference_step, walked)
         reference, report = passive_reference(passive, reference_step)
     if kind == "biped-passive":

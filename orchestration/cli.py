@@ -24,7 +24,7 @@ from plant.params import (ALPHA0_RANGE, BETA0_RANGE, FROUDE_RANGE, G_EARTH, SSLI
 from .events import EVENT_TOL_RANGE
 from .outputs import (check_output_dir, check_output_file, json_text, output_lock,
                       progress_bar)
-from .system import STEP_RANGE, STOP_TIME_RANGE
+from .system import STEP_RANGE, STOP_TIME_RANGE, check_step_fits
 
 COMMANDS = {}
 COUNT = Range(1)          # a number of grid points, workers, steps
@@ -291,10 +291,8 @@ def cmd_cosim(args):
     system = load_system(resolve_system(args.system))
     stop_time = system.stop_time if args.stop_time is None else args.stop_time
     step = system.step if args.step is None else args.step
-    if step > stop_time:
-        raise ParameterError(f"{'--step' if args.step else 'the system step'} {step:g} s is "
-                             f"larger than {'--stop-time' if args.stop_time else 'its stop_time'}"
-                             f" {stop_time:g} s")
+    check_step_fits(step, stop_time, "--step" if args.step else "the system's step",
+                    "--stop-time" if args.stop_time else "the system's stop_time")
     check_output_dir("--output", args.output)
     fmu_dir = fmus_for(args.fmu_dir)
     check_run(system, fmu_dir, args.stop_time, args.step, args.event_tol)
@@ -346,8 +344,8 @@ def cmd_export_ssp(args):
 def add_gait_switch_args(p: argparse.ArgumentParser):
     p.add_argument("--stop-time", type=number(STOP_TIME_RANGE), default=12.5,
                    help="simulated time (s)")
-    p.add_argument("--step", type=number(STEP_RANGE), default=1e-3,
-                   help="communication step (s)")
+    p.add_argument("--step", type=number(STEP_RANGE), default=None,
+                   help="communication step (s), default 0.001")
     p.add_argument("--switch-x", type=number(_stiffness("switch_x1")), nargs=2,
                    default=(1.0, 5.5), metavar=("X1", "X2"),
                    help="positions of the switches to the fast gait and back (m), X1 < X2")
@@ -370,11 +368,13 @@ def cmd_gait_switch(args):
     if not args.switch_x[0] < args.switch_x[1]:
         raise ParameterError(f"--switch-x {args.switch_x[0]:g} {args.switch_x[1]:g}: the switch "
                              f"back (X2) must lie ahead of the switch to the fast gait (X1)")
-    if args.step > args.stop_time:
-        raise ParameterError(f"--step {args.step:g} is larger than --stop-time "
-                             f"{args.stop_time:g}")
+    step = gs.Scenario.step if args.step is None else args.step
+    check_step_fits(step, args.stop_time, "--step" if args.step else "the default step",
+                    "--stop-time")
+    if args.monolithic and args.fmu_dir is not None:
+        raise ParameterError("--fmu-dir is not read with --monolithic (no FMUs)")
     check_output_dir("--output", args.output)
-    scenario = gs.Scenario(tuple(args.switch_x), args.stop_time, args.step, args.switch_method,
+    scenario = gs.Scenario(tuple(args.switch_x), args.stop_time, step, args.switch_method,
                            args.blend_steps, args.blend_curve)
     fmu_dir = None if args.monolithic else fmus_for(args.fmu_dir)
     check_run(gs.scenario_system(scenario), fmu_dir, scenario.stop_time, scenario.step,
@@ -411,7 +411,7 @@ def add_biped_args(p: argparse.ArgumentParser):
     p.add_argument("--reference-step", type=whole(INDEX), default=None,
                    help="passive step the reference is fitted to (default 0: the first "
                         "full step, the paper's 'second step')")
-    p.add_argument("--actuator", choices=("vsa", "ideal"), default="vsa",
+    p.add_argument("--actuator", choices=("vsa", "ideal"), default=None,
                    help="biped-walk: knee actuators, vsaUT-II model as in the paper (default; "
                         "KneeActuator mode 1) or ideal (mode 0)")
     p.add_argument("--eps", type=number(_biped_control("eps")), default=None,
@@ -426,10 +426,19 @@ def _biped(kind, args):
     from orchestration.biped_analysis import format_summary
 
     if kind == "biped-passive":
-        for flag, value in (("--reference", args.reference), ("--eps", args.eps)):
+        for flag, value in (("--reference", args.reference), ("--eps", args.eps),
+                            ("--actuator", args.actuator)):
             if value is not None:
                 raise ParameterError(f"{flag} is read by biped-walk only (biped-passive has no "
                                      f"stiffness control)")
+    if args.reference is not None and args.reference_step is not None:
+        raise ParameterError("--reference-step selects the passive step a reference is fitted "
+                             "to; with --reference no reference is fitted")
+    if args.monolithic and args.fmu_dir is not None:
+        raise ParameterError("--fmu-dir is not read with --monolithic (no FMUs)")
+    if args.stop_time is not None and args.stop_time < bw.STEP:
+        raise ParameterError(f"--stop-time {args.stop_time:g} is shorter than one "
+                             f"communication step ({bw.STEP:g} s)")
     reference = read_reference(args.reference) if args.reference else None
     out = check_output_dir("--output", args.output or Path("out") / kind)
     fmu_dir = None if args.monolithic else fmus_for(args.fmu_dir)
@@ -437,7 +446,7 @@ def _biped(kind, args):
     step = bw.REFERENCE_STEP if args.reference_step is None else args.reference_step
     with output_lock("--output", out):
         summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference,
-                                not args.grid_events, eps, step, args.actuator,
+                                not args.grid_events, eps, step, args.actuator or "vsa",
                                 progress=not args.json)
     print(json_text(summary) if args.json else
           format_summary(kind, summary) + f"\nwrote {out}/")
@@ -494,9 +503,9 @@ def main(argv=None) -> int:
     except (ParameterError, ComponentError, ValueError) as exc:
         print(f"vskwalk {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"vskwalk {args.command}: interrupted before the run started; nothing written",
-              file=sys.stderr)
+    except KeyboardInterrupt:     # outside a run (during a build, a search, the writing)
+        print(f"vskwalk {args.command}: interrupted; the files written so far are complete, "
+              f"the others were not written", file=sys.stderr)
         return 130
 
 

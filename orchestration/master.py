@@ -16,14 +16,13 @@ import math
 import signal
 import threading
 
-from plant.component import ParameterError
 
 from .events import EVENT_TOL_RANGE, Bracket, Watch
 from .fmi import FmiBackend
 from .local import LocalBackend, check_parameters
 from .protocol import InstanceError, Terminated
 from .results import CosimResult, EventRecord, build_data
-from .system import STEP_RANGE, STOP_TIME_RANGE, System, split_name
+from .system import STEP_RANGE, STOP_TIME_RANGE, System, check_step_fits, split_name
 
 FATAL = 4
 
@@ -68,8 +67,7 @@ def check_run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol
                                ("step", step, STEP_RANGE),
                                ("event_tol", event_tol, EVENT_TOL_RANGE)):
         valid.check(name, value, what="")
-    if step > stop_time:
-        raise ParameterError(f"step = {step!r} s is larger than stop_time = {stop_time!r} s")
+    check_step_fits(step, stop_time)
     backend = make_backend(backend, fmu_dir)
     descriptions = backend.descriptions(system)
     check_parameters(system, {name: backend.model_name(d) for name, d in descriptions.items()})

@@ -22,6 +22,8 @@ from pathlib import Path
 from plant.component import ParameterError
 
 LOCK_NAME = ".vskwalk.lock"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 class OutputError(ParameterError):
@@ -31,6 +33,8 @@ class OutputError(ParameterError):
 def check_output_dir(flag: str, path) -> Path:
     """``path`` if it is a folder or can be created as one (nothing is created)."""
     path = Path(path)
+    if path.is_symlink() and not path.exists():
+        raise OutputError(f"{flag} {path}: is a link to nothing")
     if path.exists() and not path.is_dir():
         raise OutputError(f"{flag} {path}: exists and is not a folder")
     _check_creatable(flag, path)
@@ -60,11 +64,17 @@ def _check_creatable(flag: str, folder: Path) -> None:
 
 @contextlib.contextmanager
 def output_lock(flag: str, folder):
-    """Create ``folder`` and hold its lock while the block runs; OutputError if another
-    run holds it."""
+    """Create ``folder`` and hold its lock while the block runs; OutputError if it cannot be
+    created or another run holds it. The lock file is removed when the block ends."""
     folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / LOCK_NAME, "a+") as handle:
+    lock = folder / LOCK_NAME
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        handle = open(lock, "a+")
+    except OSError as error:
+        raise OutputError(f"{flag} {folder}: cannot be created or written "
+                          f"({error.strerror or error})") from None
+    with handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -72,6 +82,13 @@ def output_lock(flag: str, folder):
             owner = handle.read().strip() or "another process"
             raise OutputError(f"{flag} {folder}: another run (pid {owner}) is writing "
                               f"into this folder; choose another --output") from None
+        try:
+            replaced = os.stat(lock).st_ino != os.fstat(handle.fileno()).st_ino
+        except FileNotFoundError:
+            replaced = True
+        if replaced:      # the run before removed it between our open and our lock
+            raise OutputError(f"{flag} {folder}: another run was finishing in this folder; "
+                              f"run again") from None
         handle.seek(0)
         handle.truncate()
         handle.write(str(os.getpid()))
@@ -79,8 +96,8 @@ def output_lock(flag: str, folder):
         try:
             yield folder
         finally:
-            handle.seek(0)
-            handle.truncate()
+            with contextlib.suppress(OSError):
+                lock.unlink()     # still held: a run waiting on it fails and starts afresh
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
@@ -90,6 +107,7 @@ def atomic_file(path, mode: str = "w", **open_kwargs):
     the block ends without an exception (and removed if it does not)."""
     path = Path(path)
     handle, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.fchmod(handle, 0o666 & ~_UMASK)    # as open() would create it (mkstemp: 0600)
     try:
         with os.fdopen(handle, mode, **open_kwargs) as stream:
             yield stream

@@ -167,8 +167,20 @@ def split_name(qualified: str) -> tuple[str, str]:
 
 SYSTEM_KEYS = ("name", "description", "components", "connections", "events", "ordering",
                "algorithm", "step", "stop_time")
+#: the fields of each kind of entry, for refusing a misspelt one
+ENTRY_KEYS = {"components": ("name", "fmu", "parameters"), "connections": ("from", "to"),
+              "events": ("instance", "variable", "direction", "kind", "hint")}
 #: valid communication step and stop time of a run (s), for system files and CLI flags
 STEP_RANGE = STOP_TIME_RANGE = POSITIVE
+
+
+def check_step_fits(step: float, stop_time: float, step_name: str = "step",
+                    stop_name: str = "stop_time") -> None:
+    """A run takes at least one whole communication step: ``step <= stop_time`` (the names
+    say where each value came from, e.g. "--step" or "the default step")."""
+    if step > stop_time:
+        raise ParameterError(f"{step_name} = {step:g} s is larger than {stop_name} = "
+                             f"{stop_time:g} s")
 
 
 class SystemFileError(ParameterError):
@@ -185,6 +197,8 @@ def system_from_dict(data, base_dir=None, source: str = "system") -> System:
     unknown = [key for key in data if key not in SYSTEM_KEYS]
     fields.require(not unknown, unknown[0] if unknown else "",
                    f"is not a system field (fields: {', '.join(SYSTEM_KEYS)})")
+    fields.require(isinstance(data.get("description", ""), str), "description",
+                   f"must be a string, not {_kind(data.get('description'))}")
     components = []
     listed = fields.items(data, "components", required=True)
     fields.require(bool(listed), "components", "must list at least one instance")
@@ -255,6 +269,12 @@ class _Fields:
         if value is None and not required:
             return []
         self.require(isinstance(value, list), path, f"must be a JSON list, not {_kind(value)}")
+        for k, entry in enumerate(value):
+            if isinstance(entry, dict) and key in ENTRY_KEYS:
+                unknown = [name for name in entry if name not in ENTRY_KEYS[key]]
+                self.require(not unknown, f"{key}[{k}].{unknown[0]}" if unknown else "",
+                             f"is not a field of {key} entries (fields: "
+                             f"{', '.join(ENTRY_KEYS[key])})")
         return value
 
     def mapping(self, data, key: str, where: str) -> dict:
@@ -324,9 +344,7 @@ def check_structure(system: System) -> None:
                          f"is not one of {ALGORITHMS}")
     STEP_RANGE.check("step", system.step, what="")
     STOP_TIME_RANGE.check("stop_time", system.stop_time, what="")
-    if system.step > system.stop_time:
-        raise ParameterError(f"step = {system.step!r} s is larger than stop_time = "
-                         f"{system.stop_time!r} s")
+    check_step_fits(system.step, system.stop_time)
     targets = [c.target for c in system.connections]
     for connection in system.connections:
         for instance in (connection.source_instance, connection.target_instance):
@@ -392,8 +410,8 @@ def _check_value(qualified: str, variable, value) -> None:
     component Variable's Range, or the strings fmpy read from a modelDescription."""
     fmi_type = variable.type
     is_number = isinstance(value, (int, float)) and not isinstance(value, bool)
-    fits = {"Real": is_number, "Integer": is_number and float(value).is_integer(),
-            "Enumeration": is_number and float(value).is_integer(),
+    whole = is_number and (isinstance(value, int) or value.is_integer())
+    fits = {"Real": is_number, "Integer": whole, "Enumeration": whole,
             "Boolean": isinstance(value, bool) or value in (0, 1),
             "String": isinstance(value, str)}.get(fmi_type, True)
     if not fits:
@@ -463,9 +481,12 @@ def export_ssp(system: System, fmu_dir, path) -> Path:
     (ordering, algorithm, step, events) travel in an ssc:Annotation of type
     "org.vskwalk.master" holding the system's JSON.
     """
+    from .outputs import atomic_file
     descriptions = system.check_fmus(fmu_dir)
     path = Path(path)
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as archive:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_file(path, "wb") as stream, \
+            zipfile.ZipFile(stream, "w", zipfile.ZIP_DEFLATED) as archive:
         archive.writestr("SystemStructure.ssd", _ssd_bytes(system, descriptions))
         for component in _unique_fmus(system):
             archive.write(system.fmu_path(component, fmu_dir), _resource_name(component))

@@ -77,7 +77,10 @@ class Range:
             return False
         if self.choices is not None:
             return value in self.choices
-        if not math.isfinite(value):
+        try:
+            if not math.isfinite(value):
+                return False
+        except OverflowError:     # an int beyond any float
             return False
         if self.low is not None and (value < self.low or (self.open_low and value == self.low)):
             return False

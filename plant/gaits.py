@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._jit import COMPILED
 from .component import between
 from .normalise import NaturalGait, unit_system
 from .params import SslipParams, check_alpha0, check_angle_deg, check_finite, \
@@ -29,7 +30,9 @@ MAP_RTOL, MAP_ATOL = 1e-12, 1e-13
 FD_STEP = 1e-6
 NEWTON_TOL = 1e-12
 T_MAX_STEP = 20.0
-SEARCH_BUDGET = 10.0  # s of wall time find_gaits spends tracing a family before giving up
+# s of wall time find_gaits spends tracing a family before giving up (the kernels in plain
+# Python are some 30x slower, and get the time to trace the same family)
+SEARCH_BUDGET = 10.0 if COMPILED else 300.0
 FROUDE_MAX = 1.0  # normalised time allowed for one step before "no VLO reached"
 
 
@@ -322,17 +325,20 @@ def find_gaits(system: GaitSystem, froude: float, y0_guess: float | None = None,
         if z is not None:
             return [make_gait(system, z, step, with_floquet)]
     searched = ""
+    where = (f"alpha0 = {math.degrees(system.alpha0):g} deg, zeta = {system.zeta_n:g}, "
+             f"beta0 = {math.degrees(system.beta0):g} deg, lambda1:lambda2 = "
+             f"{system.lam_ratio:g}")
     if family is None:
         deadline = time.monotonic() + SEARCH_BUDGET
         family = trace_family(system, froude_max=max(FROUDE_MAX, 1.5 * froude),
                               deadline=deadline)
-        if _expired(deadline):
-            searched = f" (search stopped after {SEARCH_BUDGET:g} s)"
+        if _expired(deadline):   # not "none exists": the family was not traced to its ends
+            searched = (f" (the search stopped after {SEARCH_BUDGET:g} s, before the whole "
+                        f"family was traced; a y0 guess searches near one height)")
     rng = froude_range(family)
     if rng is None:
-        raise GaitNotFound(f"no natural gait exists at alpha0 = {math.degrees(system.alpha0):g} deg, "
-                           f"zeta = {system.zeta_n:g}, beta0 = {math.degrees(system.beta0):g} deg"
-                           f"{searched}", None)
+        raise GaitNotFound(("no natural gait was found at " if searched else
+                            "no natural gait exists at ") + where + searched, None)
     gaits = []
     for (za, sa), (zb, sb) in zip(family, family[1:]):
         if (sa.froude - froude) * (sb.froude - froude) <= 0 and sa.froude != sb.froude:
@@ -343,10 +349,8 @@ def find_gaits(system: GaitSystem, froude: float, y0_guess: float | None = None,
                 gaits.append(make_gait(system, z, step, with_floquet))
     if not gaits:
         raise GaitNotFound(
-            f"no natural gait at Froude number {froude:g} for alpha0 = "
-            f"{math.degrees(system.alpha0):g} deg, zeta = {system.zeta_n:g}, beta0 = "
-            f"{math.degrees(system.beta0):g} deg: natural gaits found there span Fr "
-            f"{rng[0]:.4g} to {rng[1]:.4g}{searched}", rng)
+            f"no natural gait at Froude number {froude:g} for {where}: natural gaits found "
+            f"there span Fr {rng[0]:.4g} to {rng[1]:.4g}{searched}", rng)
     if y0_guess is not None:
         gaits.sort(key=lambda g: abs(g.y0_n - y0_guess))
         return gaits[:1]

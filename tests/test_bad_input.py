@@ -235,6 +235,14 @@ CLI_CASES = [
          (one_of("NoSuchFmu"),)),
     Case("build-fmus-dest=regular-file", ("build-fmus", "--dest", "{file}", "SslipPlant"),
          (one_of("--dest", "{file}"),)),
+    flag("biped-passive", "--actuator", "ideal", label="walk-only-flag"),
+    flag("biped-passive", "--stop-time", "0.0005", label="below-one-step"),
+    Case("biped-walk-reference-step=with-reference",
+         ("biped-walk", "--monolithic", "--stop-time", "0.02", "--reference", "{ref}",
+          "--reference-step", "2", "--output", "{out}"), (one_of("--reference-step"),)),
+    Case("gait-switch-fmu-dir=with-monolithic",
+         ("gait-switch", "--monolithic", "--stop-time", "0.02", "--fmu-dir", "{dir}",
+          "--output", "{out}"), (one_of("--fmu-dir"),)),
     Case("command=unknown", ("walk-fast", "--output", "{out}"), (one_of("walk-fast"),)),
     Case("command=missing", (), (one_of("command"),)),
 ]
@@ -458,6 +466,18 @@ SYSTEM_CASES = [
                 setitem(("components", 0, "parameters", "n_switches"), "two"),
                 (one_of("controller.n_switches", "components[0].parameters.n_switches",
                         "n_switches"),), base="sslip_gait_switch"),
+    # misspelt fields inside entries are refused, not ignored (defaults would run silently)
+    system_case("component-field=misspelt", setitem(("components", 1, "parameter"), {}),
+                (one_of("components[1].parameter"),)),
+    system_case("connection-field=unknown", setitem(("connections", 0, "gain"), 2),
+                (one_of("connections[0].gain"),)),
+    system_case("event-field=misspelt", setitem(("events", 0, "dir"), -1),
+                (one_of("events[0].dir"),)),
+    system_case("description=number", setitem(("description",), 5), (quoted("description"),)),
+    # integers beyond any float
+    system_case("step=huge-int", setitem(("step",), 10 ** 400), (quoted("step"),)),
+    system_case("parameter=huge-int", setitem(("components", 1, "parameters", "m"), 10 ** 400),
+                (one_of("plant.m", "m"),)),
 ]
 
 
@@ -619,6 +639,9 @@ REFERENCE_CASES = [
     ref_case("step_length=nan", set_key("step_length", NAN), "step_length"),
     ref_case("alpha0=negative", set_key("alpha0", -0.3), "alpha0", range=True, bad=("-0.3",)),
     ref_case("L0=0", set_key("L0", 0.0), "L0", range=True, bad=("0.0", "0")),
+    ref_case("clamp_phase=list", set_key("clamp_phase", [1]), "clamp_phase"),
+    ref_case("clamp_phase=string", set_key("clamp_phase", "yes"), "clamp_phase"),
+    ref_case("coefficient=huge-int", lambda r: r["y_coef"].__setitem__(0, 10 ** 400), "y_coef"),
 ]
 
 

@@ -100,7 +100,7 @@ def test_a_passive_run_too_short_for_its_reference_step_keeps_its_results(tmp_pa
     code = main(["biped-passive", "--monolithic", "--stop-time", "1", "--output", str(out)])
     err = capsys.readouterr().err
     assert code == 3
-    assert "--reference-step" in err and "--stop-time" in err and "Traceback" not in err
+    assert "walked 0 full steps" in err and "--stop-time" in err and "Traceback" not in err
     assert (out / "results.csv").exists() and (out / "summary.json").exists()
     assert not (out / "reference.json").exists()
 
