@@ -182,19 +182,21 @@ def cmd_gait_map(args):
     betas = gait_map.grid(*args.beta0, args.n_beta0, "--beta0")
     check_output_dir("--output", args.output)
     csv_path = args.output / "gait_map.csv"
-    executor = cf.ProcessPoolExecutor(max_workers=args.workers) if args.workers else None
-    try:
-        points = gait_map.sweep(alphas, zetas, betas, csv_path, executor=executor,
-                                froude_max=args.froude_max, progress=not args.no_progress)
-    except KeyboardInterrupt as exc:
-        kept = len(getattr(exc, "points", []))
-        print(f"interrupted: {kept} finished points kept in {csv_path}", file=sys.stderr)
-        return 130
-    finally:
-        if executor:
-            executor.shutdown(wait=False, cancel_futures=True)
-    png = args.output / "gait_map.png"
-    gait_map.plot(points, png, speed_scale=math.sqrt(G_EARTH * 0.9961946980917455))
+    with output_lock("--output", args.output):
+        executor = cf.ProcessPoolExecutor(max_workers=args.workers) if args.workers else None
+        try:
+            points = gait_map.sweep(alphas, zetas, betas, csv_path, executor=executor,
+                                    froude_max=args.froude_max,
+                                    progress=not args.no_progress and sys.stderr.isatty())
+        except KeyboardInterrupt as exc:
+            kept = len(getattr(exc, "points", []))
+            print(f"interrupted: {kept} finished points kept in {csv_path}", file=sys.stderr)
+            return 130
+        finally:
+            if executor:
+                executor.shutdown(wait=False, cancel_futures=True)
+        png = args.output / "gait_map.png"
+        gait_map.plot(points, png, speed_scale=math.sqrt(G_EARTH * 0.9961946980917455))
     found = sum(p.exists for p in points)
     print(f"{found}/{len(points)} grid points have natural gaits; wrote {csv_path} and {png}")
     return 0

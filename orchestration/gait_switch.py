@@ -178,7 +178,7 @@ def format_summary(s: dict) -> str:
 # --- figures ------------------------------------------------------------------------------
 def plot_figures(result, out_dir: Path, switch_x=(1.0, 5.5)) -> list[Path]:
     """Figs. 4 (hip height, speed), 5 (inputs, errors), 6 (energies) of the paper."""
-    from .plots import _pyplot, inputs_errors_figure, plot_hip, shade_phases
+    from .plots import _pyplot, inputs_errors_figure, plot_hip, save_figure, shade_phases
     plt = _pyplot()
     out_dir = Path(out_dir)
     d, t = result.data, result.data["time"]
@@ -194,7 +194,7 @@ def plot_figures(result, out_dir: Path, switch_x=(1.0, 5.5)) -> list[Path]:
     axes[0].legend(fontsize=8)
     fig.suptitle("Fig. 5: control inputs and errors (dashed: commanded switches)")
     fig.tight_layout()
-    fig.savefig(paths[1], dpi=120)
+    save_figure(fig, paths[1])
     plt.close(fig)
     fig, ax = plt.subplots(figsize=(9, 4.5))
     for name in ("E_kin", "E_grav", "E_spring", "E_total"):
@@ -205,6 +205,6 @@ def plot_figures(result, out_dir: Path, switch_x=(1.0, 5.5)) -> list[Path]:
     ax.grid(alpha=0.3)
     fig.suptitle("Fig. 6: energy balance")
     fig.tight_layout()
-    fig.savefig(paths[2], dpi=120)
+    save_figure(fig, paths[2])
     plt.close(fig)
     return paths

@@ -45,7 +45,8 @@ class CosimError(RuntimeError):
 
 def make_backend(backend="fmi", fmu_dir=None):
     """``"fmi"`` (FMUs in ``fmu_dir``), ``"local"`` (components in-process) or a back-end
-    object (anything with ``descriptions(system)`` and ``instance(...)``)."""
+    object (anything with ``descriptions(system)``, ``variables(description)``,
+    ``model_name(description)`` and ``instance(...)``)."""
     if backend == "fmi":
         return FmiBackend(fmu_dir)
     if backend == "local":

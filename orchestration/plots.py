@@ -8,10 +8,17 @@ import numpy as np
 from plant.codes import LEGS, PHASE_DS, PHASE_FALLEN, PHASE_FLIGHT, PHASE_STOPPED
 
 from .biped_analysis import has_vsa_power, stiffness_law_ran, vlo_times
+from .outputs import atomic_file
 from .results import CosimResult
 
 PHASE_COLOURS = {PHASE_DS: ("tab:orange", "double support"), PHASE_FLIGHT: ("tab:red", "flight"),
                  PHASE_FALLEN: ("black", "fallen"), PHASE_STOPPED: ("tab:gray", "stopped")}
+
+
+def save_figure(fig, path) -> None:
+    """Write ``fig`` as a PNG to ``path`` atomically (orchestration.outputs.atomic_file)."""
+    with atomic_file(path, "wb") as stream:
+        fig.savefig(stream, format="png", dpi=120)
 
 
 def _pyplot():
@@ -70,7 +77,7 @@ def plot_hip(data, path: Path, instance: str = "plant", title: str = ""):
     ax_y.legend(loc="upper right", fontsize=8)
     fig.suptitle(title or "Hip height and forward speed")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path)
     plt.close(fig)
 
 
@@ -102,7 +109,7 @@ def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
         ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(paths[0], dpi=120)
+    save_figure(fig, paths[0])
     plt.close(fig)
     if stiffness_law_ran(d):
         paths.append(out_dir / f"{prefix}_inputs_errors.png")
@@ -112,7 +119,7 @@ def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
             _vlo_lines(ax, result)
         fig.suptitle("Fig. 13 analogue: control inputs and errors")
         fig.tight_layout()
-        fig.savefig(paths[-1], dpi=120)
+        save_figure(fig, paths[-1])
         plt.close(fig)
     paths.append(out_dir / f"{prefix}_power.png")
     fig, ax = plt.subplots(figsize=(9, 4))
@@ -134,6 +141,6 @@ def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
                  "Fig. 14 analogue: hip power (VSA power needs the vsaUT-II model: "
                  "--actuator vsa)")
     fig.tight_layout()
-    fig.savefig(paths[-1], dpi=120)
+    save_figure(fig, paths[-1])
     plt.close(fig)
     return paths

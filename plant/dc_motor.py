@@ -33,8 +33,9 @@ from .component import NON_NEGATIVE, POSITIVE, between
 M_N, M_KT, M_R, M_VMAX, M_IMAX, M_ETA, M_TAUMAX, M_JR = range(8)
 MOTOR_SIZE = 8
 # Valid ranges of DcMotorParams (named motor.<field> in messages)
+EFFICIENCY_RANGE = between(0.0, 1.0, open_low=True)   # of a motor or a gear
 MOTOR_RANGES = {"gear_ratio": POSITIVE, "k_t": POSITIVE, "R": POSITIVE, "V_max": POSITIVE,
-                "i_max": POSITIVE, "efficiency": between(0.0, 1.0, open_low=True),
+                "i_max": POSITIVE, "efficiency": EFFICIENCY_RANGE,
                 "tau_gear_max": POSITIVE, "J_rotor": NON_NEGATIVE}
 
 

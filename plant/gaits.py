@@ -22,8 +22,8 @@ import numpy as np
 from ._jit import COMPILED
 from .component import between
 from .normalise import NaturalGait, unit_system
-from .params import SslipParams, check_alpha0, check_angle_deg, check_finite, \
-    check_positive
+from .params import (BETA0_RANGE, ZETA_N_RANGE, SslipParams, check_alpha0, check_finite,
+                     check_positive)
 from .sslip import SslipSimulator
 
 MAP_RTOL, MAP_ATOL = 1e-12, 1e-13
@@ -73,8 +73,8 @@ class GaitSystem:
 
     def __post_init__(self):
         check_alpha0(self.alpha0)
-        check_positive("zeta", self.zeta_n)
-        check_angle_deg("beta0", self.beta0, 0.0, 180.0)
+        ZETA_N_RANGE.check("zeta", self.zeta_n)
+        BETA0_RANGE.check("beta0", self.beta0)
         check_positive("lam_ratio", self.lam_ratio)
 
     @property
@@ -87,9 +87,8 @@ class GaitSystem:
 
     @classmethod
     def from_degrees(cls, alpha0_deg, zeta_n, beta0_deg, lam_ratio=1.0) -> "GaitSystem":
-        alpha0 = check_angle_deg("alpha0", math.radians(check_finite("alpha0", alpha0_deg)), 0, 90)
-        beta0 = check_angle_deg("beta0", math.radians(check_finite("beta0", beta0_deg)), 0, 180)
-        return cls(alpha0, check_positive("zeta", zeta_n), beta0, lam_ratio)
+        return cls(math.radians(check_finite("alpha0", alpha0_deg)), zeta_n,
+                   math.radians(check_finite("beta0", beta0_deg)), lam_ratio)
 
 
 def vlo_map(system: GaitSystem, z, params: SslipParams | None = None) -> StepResult:

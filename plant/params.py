@@ -24,17 +24,6 @@ def check_positive(name: str, value: float, unit: str = "") -> float:
     return float(POSITIVE.check(name, value, what=""))
 
 
-def check_open_interval(name: str, value: float, low: float, high: float, unit: str) -> float:
-    return float(between(low, high, True, True).check(name, value, what=""))
-
-
-def check_angle_deg(name: str, value_rad: float, low_deg: float, high_deg: float) -> float:
-    """Validate an angle given in rad against an open interval stated in degrees."""
-    value_rad = check_finite(name, value_rad)
-    check_open_interval(name + " (deg)", math.degrees(value_rad), low_deg, high_deg, "deg")
-    return value_rad
-
-
 def check_relative(name: str, value, low=None, high=None, open_low: bool = False,
                    open_high: bool = False, what: str = "parameter"):
     """A cross-parameter check: ``value`` if it lies between ``low`` and ``high``, else a

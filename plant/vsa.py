@@ -61,6 +61,7 @@ import numpy as np
 
 from ._jit import njit
 from .component import NON_NEGATIVE, POSITIVE, Range, between
+from .dc_motor import EFFICIENCY_RANGE
 from .ideal_actuator import StateView, knee_pair
 from .params import check_relative
 
@@ -77,7 +78,6 @@ class VsaParam:
     valid: Range = POSITIVE
 
 
-EFFICIENCY_RANGE = between(0.0, 1.0, open_low=True)
 SUBSTEP_RANGE = between(0.0, 1e-3, open_low=True)
 # name -> (unit, description, valid range); the defaults are in VsaParams.
 PARAMETER_INFO: dict[str, VsaParam] = {
