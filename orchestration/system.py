@@ -170,8 +170,10 @@ SYSTEM_KEYS = ("name", "description", "components", "connections", "events", "or
 #: the fields of each kind of entry, for refusing a misspelt one
 ENTRY_KEYS = {"components": ("name", "fmu", "parameters"), "connections": ("from", "to"),
               "events": ("instance", "variable", "direction", "kind", "hint")}
-#: valid communication step and stop time of a run (s), for system files and CLI flags
-STEP_RANGE = STOP_TIME_RANGE = POSITIVE
+#: valid communication step and stop time of a run (s), for system files and CLI flags: a
+#: step of at least 1 ns (hosts such as libcosim count time in integer nanoseconds)
+STEP_RANGE = Range(1e-9)
+STOP_TIME_RANGE = POSITIVE
 
 
 def check_step_fits(step: float, stop_time: float, step_name: str = "step",

@@ -235,6 +235,7 @@ CLI_CASES = [
          (one_of("NoSuchFmu"),)),
     Case("build-fmus-dest=regular-file", ("build-fmus", "--dest", "{file}", "SslipPlant"),
          (one_of("--dest", "{file}"),)),
+    flag("cosim", "--step", "1e-320", range=True, label="below-a-nanosecond"),
     flag("biped-passive", "--actuator", "ideal", label="walk-only-flag"),
     flag("biped-passive", "--stop-time", "0.0005", label="below-one-step"),
     Case("biped-walk-reference-step=with-reference",
