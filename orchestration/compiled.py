@@ -606,8 +606,8 @@ def _initial_state(params: SslipParams, start: Start, zeta) -> np.ndarray:
     hs[kernel.H_PHASE] = kernel.PHASE_SS
     hs[kernel.H_C2] = hs[kernel.H_C_LIFTED] = math.nan
     hs[kernel.H_ALPHA] = hs[kernel.H_ALPHA_NEXT] = check_alpha0(start.alpha0)
-    hs[kernel.H_ZETA_L] = check_positive("zeta_left", zeta[0], "N m/rad")
-    hs[kernel.H_ZETA_R] = check_positive("zeta_right", zeta[1], "N m/rad")
+    hs[kernel.H_ZETA_L] = check_positive("zeta_left", zeta[0])
+    hs[kernel.H_ZETA_R] = check_positive("zeta_right", zeta[1])
     hs[kernel.H_STEP] = FIRST_STEP_PROPOSAL
     return hs
 
@@ -627,9 +627,9 @@ def run_compiled(params: SslipParams, start: Start, stop_time: float, step: floa
     ``stop_reason`` "stop_time" or "terminated" (the plant failed; ``failure_time`` is the
     start of the failing step, which is not recorded).
     """
-    check_positive("stop_time", stop_time, "s")
-    check_positive("step", step, "s")
-    check_positive("event_tol", event_tol, "s")
+    check_positive("stop_time", stop_time)
+    check_positive("step", step)
+    check_positive("event_tol", event_tol)
     controlled = controller is not None
     if controlled and zeta is not None:
         raise ValueError("zeta is the stiffness of a run without controller; the controller "

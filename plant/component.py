@@ -73,7 +73,8 @@ class Range:
     labels: Optional[tuple[str, ...]] = None
 
     def contains(self, value) -> bool:
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        if type(value) is not float and (isinstance(value, bool)   # floats first: the
+                                         or not isinstance(value, numbers.Real)):  # ABC is slow
             return False
         if self.choices is not None:
             return value in self.choices

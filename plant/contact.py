@@ -110,7 +110,7 @@ def stick_spring(z, v, fn, mu, mu_v, k_t, b_t):
 
 def static_sink(load: float, params: ContactParams) -> float:
     """Static penetration (m) under a normal load (N): (F/k)^(1/n)."""
-    return (check_positive("load", load, "N") / params.k) ** (1.0 / params.n)
+    return (check_positive("load", load) / params.k) ** (1.0 / params.n)
 
 
 __all__ = ["ContactParams", "hunt_crossley", "contact_gap", "contact_potential",

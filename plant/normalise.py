@@ -91,8 +91,8 @@ class NaturalGait:
 
     def si_params(self, m: float, lam1: float, lam2: float, g: float = G_EARTH) -> SslipParams:
         """The SI system for m, λ1, λ2 (λ1:λ2 must match the gait's) with ζ0 = ζ̃ m g L0."""
-        check_positive("lam1", lam1, "m")
-        check_positive("lam2", lam2, "m")
+        check_positive("lam1", lam1)
+        check_positive("lam2", lam2)
         if not math.isclose(lam1 / lam2, self.lam_ratio, rel_tol=1e-9):
             raise ValueError(f"lam1/lam2 = {lam1 / lam2:.6g} differs from the gait's "
                              f"lambda ratio {self.lam_ratio:.6g}: Σ̃ describes another geometry")
@@ -102,7 +102,7 @@ class NaturalGait:
     def to_si(self, m: float = 80.0, lam1: float = 0.5, lam2: float = 0.5,
               g: float = G_EARTH) -> dict:
         """SI values of the gait on the system (m, λ1, λ2, g)."""
-        params = self.si_params(check_positive("m", m, "kg"), lam1, lam2, g)
+        params = self.si_params(check_positive("m", m), lam1, lam2, g)
         sc = Scales.of(params)
         _, y0, px0, py0 = denormalise_state(sc, 0.0, self.y0_n, self.px0_n, self.py0_n)
         return {"m": m, "lam1": lam1, "lam2": lam2, "g": g, "L0": params.L0,

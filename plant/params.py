@@ -20,7 +20,7 @@ def check_finite(name: str, value: float) -> float:
     return float(FINITE.check(name, value, what=""))
 
 
-def check_positive(name: str, value: float, unit: str = "") -> float:
+def check_positive(name: str, value: float) -> float:
     return float(POSITIVE.check(name, value, what=""))
 
 

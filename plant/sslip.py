@@ -92,8 +92,8 @@ class SslipSimulator:
     # --- inputs -------------------------------------------------------------------------
     def set_knee_stiffness(self, zeta_left: float, zeta_right: float):
         """Actual knee stiffness per physical leg, ζ_i = ζ0 + u_i > 0 (Sec. III)."""
-        self.hs[k.H_ZETA_L] = check_positive("zeta_left", zeta_left, "N m/rad")
-        self.hs[k.H_ZETA_R] = check_positive("zeta_right", zeta_right, "N m/rad")
+        self.hs[k.H_ZETA_L] = check_positive("zeta_left", zeta_left)
+        self.hs[k.H_ZETA_R] = check_positive("zeta_right", zeta_right)
 
     def set_alpha0_next(self, alpha0: float):
         """Angle of attack for the touch-down after the next lift-off (latched there)."""
