@@ -1,22 +1,21 @@
-"""The one FMI layer of every vskwalk FMU: any ``plant.component.Component`` as a pythonfmu
-0.7 ``Fmi2Slave``.
+"""The Python side of every vskwalk FMU: any ``plant.component.Component`` as a pythonfmu
+0.7 ``Fmi2Slave``, run by the project's own export library (fmus/export/vskwalk_fmi2.c).
 
 An FMU script is three lines: a class deriving from :class:`ComponentSlave` whose
-``component_class`` is the component it runs. Everything FMI-specific lives here:
+``component_class`` is the component it runs. Everything FMI-specific in Python lives here:
 
-* the variables of the component registered with their value reference = their index, so
-  value access is a list access on the component (pythonfmu's own ``get_real``/``set_real``
-  walk every reference with isinstance/getattr);
+* the variables of the component registered with their value reference = their index;
+  pythonfmu's builder writes the model description from them;
 * units (``unit=`` on every ``<Real>``, a ``<UnitDefinitions>`` block with BaseUnits), a
   complete ``<ModelStructure>`` (output dependencies, ``<InitialUnknowns>``), start values
   written as the shortest decimal that reads back to the same double, and a reproducible
   header (GUID from the content, no build date);
+* the ``_export_*`` methods the export library calls (it keeps the values in C between
+  calls: a get of fresh values and every set stay in C; a step is one Python call);
 * the FMU state as the component's flat snapshot, serialisable with pickle;
-* failures that reach the host's logger. pythonfmu 0.7 turns a Python exception in any
-  callback into fmi2Fatal and cannot return fmi2Error, so: an error the component reports
-  during doStep (a non-finite input, a communication point that is not the FMU's time)
-  is logged with status error and the step is refused with fmi2Discard (Terminated); a
-  failure anywhere else is logged with its message and becomes fmi2Fatal.
+* failures: an exception in any call becomes fmi2Error with its message logged; the model
+  stopping (a fall) ends its step with fmi2Discard and Terminated, the reason logged as a
+  warning.
 
 The file is vendored into every FMU (see ``fmus/build.py``); it imports only pythonfmu,
 the vendored component and the standard library.
@@ -24,7 +23,6 @@ the vendored component and the standard library.
 from __future__ import annotations
 
 import pickle
-import sys
 import uuid
 from typing import Optional
 from xml.etree.ElementTree import Element, SubElement, tostring
@@ -33,7 +31,7 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Slave, Integer, Real, Stri
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 
 from plant.component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, STRING,
-                             Component, ComponentError)
+                             Component)
 
 # SI base-unit exponents of the units used at FMU boundaries (FMI 2.0 <BaseUnit>).
 # A unit missing here is still declared, only without its <BaseUnit>.
@@ -86,24 +84,14 @@ class UnitReal(Real):
 
 
 _PYTHONFMU_TYPE = {REAL: UnitReal, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
+_TYPE_CODES = {REAL: ord("r"), INTEGER: ord("i"), BOOLEAN: ord("b"), STRING: ord("s")}
 VENDOR_TOOL, HOLDS_OUTPUTS = "vskwalk", "HoldsOutputs"   # read by orchestration/fmi.py
-# pythonfmu 0.7's export library (PySlaveInstance.cpp, findClass) calls Py_DECREF on the slave
-# script's module dict, a borrowed reference, once per instantiation, after executing the
-# script again: with no reference to spare the dict is freed and the next instance crashes
-# the host. Each execution of the script's class statement hands the dict one reference.
-_SCRIPT_DICT_REFERENCES: list = []
 
 
 class ComponentSlave(Fmi2Slave):
     """An FMU running one :class:`plant.component.Component` (set ``component_class``)."""
 
     component_class: type[Component] = Component
-
-    def __init_subclass__(cls, **kwargs):
-        super().__init_subclass__(**kwargs)
-        script = sys.modules.get(cls.__module__)
-        if script is not None:
-            _SCRIPT_DICT_REFERENCES.append(vars(script))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -118,110 +106,112 @@ class ComponentSlave(Fmi2Slave):
         for variable in cls.variables:
             self.register_variable(_fmi_variable(variable), nested=False)
 
-    # ------------------------------------------------------------------ FMI callbacks
+    # ------------------------------------------------------------------ pythonfmu protocol
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self.component.setup(start_time)
 
     def exit_initialization_mode(self):
-        self._guarded("exitInitializationMode", self.component.initialize)
+        self.component.initialize()
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        try:
-            running = self.component.do_step(current_time, step_size)
-        except ComponentError as error:
-            self.log(f"doStep refused: {error}", Fmi2Status.error)
-            return False
-        except Exception as error:
-            self.log(f"doStep failed: {type(error).__name__}: {error}", Fmi2Status.fatal)
-            raise
+        """One communication step; False when the model stopped (a fall), logged as a
+        warning with the model's reason. A refusal (ComponentError) propagates."""
+        running = self.component.do_step(current_time, step_size)
         if not running:
             self.log(self.component.stop_message or "the model stopped", Fmi2Status.warning)
         return running
 
-    # try/except in each accessor, not a shared wrapper: these run at every step
+    # pythonfmu's builder reads the start values through these
     def get_real(self, vrs):
-        try:
-            return self.component.get(vrs, REAL)
-        except Exception as error:
-            self._log_failure("getReal", error)
-            raise
+        return self.component.get(vrs, REAL)
 
     def get_integer(self, vrs):
-        try:
-            return self.component.get(vrs, INTEGER)
-        except Exception as error:
-            self._log_failure("getInteger", error)
-            raise
+        return self.component.get(vrs, INTEGER)
 
     def get_boolean(self, vrs):
-        try:
-            return self.component.get(vrs, BOOLEAN)
-        except Exception as error:
-            self._log_failure("getBoolean", error)
-            raise
+        return self.component.get(vrs, BOOLEAN)
 
     def get_string(self, vrs):
-        try:
-            return self.component.get(vrs, STRING)
-        except Exception as error:
-            self._log_failure("getString", error)
-            raise
+        return self.component.get(vrs, STRING)
 
-    def set_real(self, vrs, values):
-        try:
-            self.component.set(vrs, values, REAL)
-        except Exception as error:
-            self._log_failure("setReal", error)
-            raise
+    # ------------------------------------------------------------------ export library protocol
+    # Called by fmus/export/vskwalk_fmi2.c, which keeps the values between calls. Each call
+    # first receives the values the host set since the previous call, as (indices, values)
+    # checked there to be settable and of their variable's type, or None. An exception
+    # becomes fmi2Error with its message logged.
+    @classmethod
+    def _export_new(cls, instance_name: str, resources: str, guid: str, visible: int,
+                    logging_on: int) -> "ComponentSlave":
+        return cls(instance_name=instance_name, resources=resources, visible=bool(visible))
 
-    def set_integer(self, vrs, values):
-        try:
-            self.component.set(vrs, values, INTEGER)
-        except Exception as error:
-            self._log_failure("setInteger", error)
-            raise
+    def _export_layout(self) -> tuple:
+        """(type code per variable, 1 per settable variable, output indices, values)."""
+        variables = self.component_class.variables
+        return (bytes(_TYPE_CODES[v.type] for v in variables),
+                bytes(v.causality != OUTPUT for v in variables),
+                self.component_class.output_indices, tuple(self.component.values))
 
-    def set_boolean(self, vrs, values):
-        try:
-            self.component.set(vrs, values, BOOLEAN)
-        except Exception as error:
-            self._log_failure("setBoolean", error)
-            raise
+    def _apply(self, pending) -> None:
+        if pending is not None:
+            self.component.store_inputs(*pending)
 
-    def set_string(self, vrs, values):
-        try:
-            self.component.set(vrs, values, STRING)
-        except Exception as error:
-            self._log_failure("setString", error)
-            raise
+    def _export_values(self, pending) -> tuple:
+        self._apply(pending)
+        return self.component.current_outputs()
 
-    def _guarded(self, fmi_function: str, function, *args):
-        """Call ``function``; on an exception log its message and re-raise."""
-        try:
-            return function(*args)
-        except Exception as error:
-            self._log_failure(fmi_function, error)
-            raise
+    def _export_step(self, pending, t: float, h: float) -> tuple:
+        self._apply(pending)
+        running = self.do_step(t, h)
+        return running, self.component.current_outputs()
 
-    def _log_failure(self, fmi_function: str, error: Exception) -> None:
-        """pythonfmu reports an exception only as fmi2Fatal with "unknown error": log its
-        message where the C layer still flushes it."""
-        self.log(f"{fmi_function} failed: {type(error).__name__}: {error}", Fmi2Status.fatal)
-
-    # ------------------------------------------------------------------ FMU state
-    def _get_fmu_state(self):
+    def _export_get_state(self, pending):
+        self._apply(pending)
         return self.component.get_state()
 
-    def _set_fmu_state(self, state):
+    def _export_set_state(self, pending, state) -> None:
         self.component.set_state(state)
 
+    def _export_setup(self, pending, start_time: float) -> None:
+        self._apply(pending)
+        self.setup_experiment(start_time)
+
+    def _export_enter_initialization(self, pending) -> None:
+        self._apply(pending)
+
+    def _export_exit_initialization(self, pending) -> tuple:
+        self._apply(pending)
+        self.exit_initialization_mode()
+        return tuple(self.component.values)
+
+    def _export_terminate(self, pending) -> None:
+        self._apply(pending)
+
+    def _export_reset(self, pending) -> tuple:
+        self.component = self.component_class()
+        self.component.set_logger(self.log)
+        return tuple(self.component.values)
+
+    def _export_set(self, pending, index: int, value) -> None:
+        """A value the library did not accept (an output): the component's refusal."""
+        self._apply(pending)
+        variable = self.component_class.variables[index]
+        self.component.set([index], [value], variable.type)
+
+    def _export_get_strings(self, pending, indices: tuple) -> tuple:
+        self._apply(pending)
+        return tuple(self.component.get(indices, STRING))
+
+    def _export_set_strings(self, pending, indices: tuple, texts: tuple) -> None:
+        self._apply(pending)
+        self.component.set(indices, texts, STRING)
+
     @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
+    def _export_serialize(state) -> bytes:
         return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
 
     @staticmethod
-    def _fmu_state_from_bytes(state: bytes):
-        return pickle.loads(state)
+    def _export_deserialize(payload: bytes):
+        return pickle.loads(payload)
 
     # ------------------------------------------------------------------ XML
     def to_xml(self, model_options: Optional[dict] = None) -> Element:

@@ -9,6 +9,7 @@ under a package name unique to it (``KneeActuator`` → ``kneeactuator_vsk``)::
     resources/kneeactuator_vsk/base.py    fmus/base.py
     resources/kneeactuator_vsk/plant/...  plant/, _jit.py: numba only with VSKWALK_FMU_NUMBA=1
     resources/pythonfmu/...               added by pythonfmu
+    binaries/linux64/KneeActuator.so      the project's export library (fmus/export/)
 
 Imports are rewritten textually: ``from plant.x import``, ``import plant.x as y`` and
 ``from fmus.base import`` become imports from the unique package. Only numpy and scipy
@@ -27,6 +28,7 @@ import os
 import re
 import shutil
 import sys
+import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -98,7 +100,7 @@ def build_fmu(name: str, script: str | Path, packages: Iterable[str], dest: str 
             fmu = Path(FmuBuilder.build_FMU(staged_script, built, project_files=[vendored]))
         if fmu.name != f"{name}.fmu":
             raise BuildError(f"{script} defines model {fmu.stem!r}, expected class {name!r}")
-        make_zip_reproducible(fmu)
+        finish_archive(fmu, name)
         target = dest / fmu.name
         os.replace(fmu, target)
         return target
@@ -112,8 +114,9 @@ def cache_root() -> Path:
 
 def sources_digest() -> str:
     """A hash of everything a built FMU is made of: the FMU scripts, the vendorable
-    packages, the build itself and the pythonfmu version."""
+    packages, the build itself, the export library and the pythonfmu version."""
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    digest.update(export_library().read_bytes())
     files = sorted(FMUS_DIR.glob("*.py"))
     for package in VENDORABLE_PACKAGES:
         files += sorted((PROJECT_ROOT / package).rglob("*.py"))
@@ -220,10 +223,23 @@ def _isolated_imports(script_module: str, package: str):
             del sys.modules[module]
 
 
-def make_zip_reproducible(archive: Path):
-    """Rewrite ``archive`` with sorted entries, fixed timestamps and permissions."""
+def export_library() -> Path:
+    """The project's FMI export library, compiled by ``pip install`` (setup.py)."""
+    path = FMUS_DIR / f"vskwalk_fmi2{sysconfig.get_config_var('EXT_SUFFIX')}"
+    if not path.is_file():
+        raise BuildError(f"the FMI export library {path.name} is not built: install the "
+                         f"project (pip install -e {PROJECT_ROOT})")
+    return path
+
+
+def finish_archive(archive: Path, name: str):
+    """Rewrite ``archive`` with the project's export library as its only binary
+    (binaries/linux64/<name>.so, in place of pythonfmu's), sorted entries, fixed
+    timestamps and permissions."""
     with zipfile.ZipFile(archive) as source:
-        entries = [(info.filename, source.read(info)) for info in source.infolist()]
+        entries = [(info.filename, source.read(info)) for info in source.infolist()
+                   if not info.filename.startswith("binaries/")]
+    entries.append((f"binaries/linux64/{name}.so", export_library().read_bytes()))
     with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as target:
         for filename, data in sorted(entries):
             info = zipfile.ZipInfo(filename, date_time=_ZIP_EPOCH)

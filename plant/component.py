@@ -186,6 +186,16 @@ def _deps(depends_on):
     return None if depends_on is None else tuple(depends_on)
 
 
+def _tuple_getter(indices: tuple[int, ...]):
+    """``values -> tuple(values[i] for i in indices)`` in one C call (itemgetter of a single
+    index gives the bare value, of none is an error)."""
+    if not indices:
+        return lambda values: ()
+    if len(indices) == 1:
+        return lambda values, i=indices[0]: (values[i],)
+    return itemgetter(*indices)
+
+
 class Component:
     """Base of every vskwalk component.
 
@@ -216,12 +226,12 @@ class Component:
         cls._gettable = {t: frozenset(i for i, v in enumerate(cls.variables) if v.type == t)
                          for t in TYPES}
         cls._ranged = tuple((i, v) for i, v in enumerate(cls.variables) if v.valid is not None)
+        cls.output_indices = tuple(i for i, v in enumerate(cls.variables)
+                                   if v.causality == OUTPUT)
+        cls._output_values = staticmethod(_tuple_getter(cls.output_indices))
         cls._real_input_indices = tuple(i for i, v in enumerate(cls.variables)
                                         if v.causality == INPUT and v.type == REAL)
-        # the Real inputs as a list in one C call (itemgetter of one index gives the value)
-        cls._real_inputs = staticmethod((lambda values: ()) if not cls._real_input_indices else (
-            itemgetter(*cls._real_input_indices) if len(cls._real_input_indices) > 1
-            else (lambda values, i=cls._real_input_indices[0]: (values[i],))))
+        cls._real_inputs = staticmethod(_tuple_getter(cls._real_input_indices))
 
     def __init__(self):
         self.values: list = [_PLACEHOLDER[v.type] if v.start is None else v.start
@@ -268,11 +278,17 @@ class Component:
         if len(indices) != len(values):
             raise ComponentError(f"{self.model_name}: {len(indices)} value references but "
                                  f"{len(values)} values")
-        store, convert = self.values, _CONVERT[fmi_type]
+        convert = _CONVERT[fmi_type]
+        self.store_inputs(indices, [convert(value) for value in values])
+
+    def store_inputs(self, indices: Sequence[int], values: Sequence) -> None:
+        """Set parameters or inputs already checked to be settable and of their variable's
+        type (what :meth:`set` checks)."""
+        store = self.values
         changed = False
         for i, value in zip(indices, values):
             if store[i] != value:
-                store[i] = convert(value)
+                store[i] = value
                 changed = True
         if (changed or self._awaiting_inputs) and self._pending == _FRESH:
             self._pending = _INPUTS_CHANGED
@@ -287,6 +303,12 @@ class Component:
             self._refresh()
         store = self.values
         return [store[i] for i in indices]
+
+    def current_outputs(self) -> tuple:
+        """Every output's value, in :attr:`output_indices` order, brought up to date."""
+        if self._pending != _FRESH:
+            self._refresh()
+        return self._output_values(self.values)
 
     def initialize(self) -> None:
         """Validate every parameter, build the model, compute the outputs. Values each in

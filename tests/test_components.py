@@ -137,11 +137,15 @@ def test_fmu_refuses_a_step_from_another_time_with_a_log_line(fmu_dir, unzipped)
         plant.initialize()
         plant.fmu.doStep(0.0, 1e-3)
         status = plant.fmu._functions["fmi2DoStep"](plant.fmu.component, 0.5, 1e-3, 0)
-        assert status == 2 and plant.fmu.getBooleanStatus(fmi2Terminated)   # fmi2Discard
-        assert plant.get("x") > 0.0                                          # still readable
+        assert status == 3 and not plant.fmu.getBooleanStatus(fmi2Terminated)  # fmi2Error
+        x = plant.get("x")
+        assert x > 0.0                                                     # still readable
+        plant.fmu.doStep(1e-3, 1e-3)                     # and the refused step changed nothing
+        assert plant.get("x") > x
     finally:
         plant.close()
-    assert "doStep refused: communication point t = 0.5 s differs" in plant.log
+    assert ("fmi2DoStep failed: ComponentError: communication point t = 0.5 s differs"
+            in plant.log)
 
 
 def test_fmu_state_is_flat_and_restores_bit_identically(fmu_dir, unzipped):

@@ -19,7 +19,7 @@ from fmus.build import (FMU_SCRIPTS, NUMBA_OPT_IN, BuildError, build_fmus, rewri
                         vendored_package_name)
 
 from tests.fmu_host import Instance
-FMI2_STATUS_DISCARD, FMI2_STATUS_FATAL = 2, 4
+FMI2_STATUS_ERROR = 3   # a failure is fmi2Error with its message logged, never fmi2Fatal
 
 
 @pytest.fixture
@@ -199,17 +199,18 @@ def test_bad_parameter_fails_initialisation_with_a_named_log_line(knee_actuator,
     with pytest.raises(FMICallException) as failure:
         knee_actuator.initialize(**parameters)
     assert failure.value.function == "fmi2ExitInitializationMode"
-    assert failure.value.status == FMI2_STATUS_FATAL
+    assert failure.value.status == FMI2_STATUS_ERROR
     assert expected in knee_actuator.log
 
 
-def test_non_finite_input_discards_the_step_with_a_named_log_line(knee_actuator):
+def test_non_finite_input_refuses_the_step_with_a_named_log_line(knee_actuator):
     knee_actuator.initialize()
     knee_actuator.set(dbeta_right=math.inf)
     with pytest.raises(FMICallException) as failure:
         knee_actuator.fmu.doStep(0.0, 1e-3)
-    assert failure.value.status == FMI2_STATUS_DISCARD
-    assert "input dbeta_right = inf is not finite at t = 0.0" in knee_actuator.log
+    assert failure.value.status == FMI2_STATUS_ERROR
+    assert ("fmi2DoStep failed: ComponentError: input dbeta_right = inf is not finite at "
+            "t = 0.0" in knee_actuator.log)
 
 
 def test_exception_message_reaches_the_log_even_after_other_messages(fmu_dir, unzipped):
@@ -220,5 +221,5 @@ def test_exception_message_reaches_the_log_even_after_other_messages(fmu_dir, un
     probe.fmu.exitInitializationMode()
     with pytest.raises(FMICallException) as failure:
         probe.fmu.doStep(0.0, 1e-3)
-    assert failure.value.status == FMI2_STATUS_FATAL
-    assert "doStep failed: RuntimeError: probe failure requested" in probe.log
+    assert failure.value.status == FMI2_STATUS_ERROR
+    assert "fmi2DoStep failed: RuntimeError: probe failure requested" in probe.log

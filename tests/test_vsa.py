@@ -20,7 +20,7 @@ from tests.fmu_host import Instance
 
 ZETA0 = 196.6                      # N m/rad, Table I (biped)
 BETA0 = math.radians(160.0)        # Table I (biped)
-FMI2_STATUS_FATAL = 4
+FMI2_STATUS_ERROR = 3
 
 
 def model(zeta_cmd=ZETA0, beta_eq_cmd=BETA0, **params):
@@ -423,7 +423,7 @@ def test_fmu_bad_parameters_fail_initialisation_named(vsa_fmu, parameters, expec
     with pytest.raises(FMICallException) as failure:
         vsa_fmu.initialize(**parameters)
     assert failure.value.function == "fmi2ExitInitializationMode"
-    assert failure.value.status == FMI2_STATUS_FATAL
+    assert failure.value.status == FMI2_STATUS_ERROR
     assert expected in vsa_fmu.log
 
 
