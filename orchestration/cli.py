@@ -261,7 +261,8 @@ def fmus_for(fmu_dir: Path | None) -> Path:
         if not any(fmu_dir.glob("*.fmu")):
             raise ParameterError(f"--fmu-dir {fmu_dir}: holds no .fmu files")
         return fmu_dir
-    from fmus.build import cache_root, cached_fmus
+    from fmus.build import cached_fmus
+    from plant.cache import cache_root
     try:
         return cached_fmus()
     except OSError as error:
@@ -516,15 +517,9 @@ def _one_line(error: Exception) -> str:
 
 
 def run_and_exit(argv=None):
-    """Console entry point: like main(), but once FMUs were loaded the process leaves without
-    finalising the interpreter, which pythonfmu's library can crash (docs/fmus.md)."""
-    code = main(argv)
-    if any(name.endswith("_vsk") for name in sys.modules):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
-    return code
+    """Console entry point: main(), its return value the process's exit status."""
+    sys.exit(main(argv))
 
 
 if __name__ == "__main__":
-    sys.exit(run_and_exit())
+    run_and_exit()

@@ -334,9 +334,8 @@ class FmiInstance:
         """Terminate and free the instance as far as FMI allows; never raises.
 
         After fmi2Error only fmi2FreeInstance is called, after fmi2Fatal nothing
-        (freeing a pythonfmu instance after a Python exception corrupts the
-        interpreter). The shared library stays loaded: unloading it while
-        objects it created may still be alive is not safe.
+        (FMI 2.0). The shared library stays loaded: unloading it while objects it
+        created may still be alive is not safe.
         """
         if self.fmu is not None:
             if self.initialized and self.failed_status is None:

@@ -430,8 +430,8 @@ class _Master:
 @contextlib.contextmanager
 def _interrupt_between_steps():
     """Ctrl-C (SIGINT) during a run sets a flag the master checks at every grid point, so
-    the interrupt never lands inside an instance's call (pythonfmu would turn it into
-    fmi2Fatal); the run then ends as interrupted with everything recorded. Outside the main
+    the interrupt never lands inside an instance's call (it would fail that call with
+    fmi2Error); the run then ends as interrupted with everything recorded. Outside the main
     thread the default handling stays."""
     requested = []
     if threading.current_thread() is not threading.main_thread():

@@ -1,5 +1,4 @@
 import os
-import sys
 from pathlib import Path
 
 import pytest
@@ -57,22 +56,3 @@ def unzipped(fmu_dir, tmp_path_factory):
     root = tmp_path_factory.mktemp("unzipped")
     return {fmu.stem: Path(extract(str(fmu), unzipdir=str(root / fmu.stem)))
             for fmu in sorted(fmu_dir.glob("*.fmu"))}
-
-
-# --- leaving the process -------------------------------------------------------------------
-# pythonfmu's shared library can corrupt the heap while the interpreter finalises after many
-# FMU instances (seen as "corrupted double-linked list" after all tests passed). Once pytest
-# has reported, the process leaves without finalising, keeping pytest's exit status.
-_EXIT_STATUS = {}
-
-
-def pytest_sessionfinish(session, exitstatus):
-    _EXIT_STATUS["code"] = int(exitstatus)
-
-
-@pytest.hookimpl(trylast=True)
-def pytest_unconfigure(config):
-    if "code" in _EXIT_STATUS and any(name.endswith("_vsk") for name in sys.modules):
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_EXIT_STATUS["code"])

@@ -72,8 +72,7 @@ FMI2_FATAL = 4
 
 
 def release(fmu: FMU2Slave, fatal: bool = False):
-    """Free an instance the way the master does: never after fmi2Fatal (freeing a pythonfmu
-    instance after a Python exception corrupts the interpreter), and never unload the shared
+    """Free an instance the way the master does: never after fmi2Fatal (FMI 2.0), and never unload the shared
     library (fmpy's freeInstance() does; objects it created may still be alive)."""
     if not fatal:
         fmu.fmi2FreeInstance(fmu.component)
