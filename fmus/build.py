@@ -37,6 +37,8 @@ from typing import Iterable, Optional
 import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
+from plant.cache import cache_root
+
 FMUS_DIR = Path(__file__).resolve().parent
 PROJECT_ROOT = FMUS_DIR.parent
 
@@ -107,11 +109,6 @@ def build_fmu(name: str, script: str | Path, packages: Iterable[str], dest: str 
 
 
 # --- the content-addressed cache of built FMUs ----------------------------------------------
-def cache_root() -> Path:
-    """$VSKWALK_CACHE, else ~/.cache/vskwalk."""
-    return Path(os.environ.get("VSKWALK_CACHE") or Path.home() / ".cache" / "vskwalk")
-
-
 def sources_digest() -> str:
     """A hash of everything a built FMU is made of: the FMU scripts, the vendorable
     packages, the build itself, the export library and the pythonfmu version."""
@@ -199,12 +196,19 @@ NUMBA_OPT_IN = 'USE_NUMBA = os.environ.get("VSKWALK_FMU_NUMBA", "") == "1"'
 
 def _numba_opt_in(vendored: Path):
     """Inside an FMU the kernels run as plain Python unless the host process sets
-    VSKWALK_FMU_NUMBA=1 (numba is never shipped: it then comes from the host, like numpy)."""
+    VSKWALK_FMU_NUMBA=1 (numba is never shipped: it then comes from the host, like numpy);
+    compiled, they are cached under the digest of the vendored sources (plant/_jit.py)."""
+    digest = hashlib.sha256()
+    for source in sorted(vendored.rglob("*.py")):
+        digest.update(str(source.relative_to(vendored)).encode() + b"\0" + source.read_bytes())
     for jit in sorted(vendored.rglob("_jit.py")):
-        text, count = re.subn(r"^USE_NUMBA = True$", NUMBA_OPT_IN, jit.read_text(),
-                              flags=re.MULTILINE)
-        if count != 1:
-            raise BuildError(f"{jit}: expected one line 'USE_NUMBA = True'")
+        text = jit.read_text()
+        for line, replacement in (("USE_NUMBA = True", NUMBA_OPT_IN),
+                                  ('FMU_SOURCES_DIGEST = ""',
+                                   f'FMU_SOURCES_DIGEST = "{digest.hexdigest()[:20]}"')):
+            text, count = re.subn(f"^{re.escape(line)}$", replacement, text, flags=re.MULTILINE)
+            if count != 1:
+                raise BuildError(f"{jit}: expected one line {line!r}")
         jit.write_text(text)
 
 
