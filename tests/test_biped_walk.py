@@ -241,3 +241,22 @@ def test_biped_controller_fmu_runs_alone_from_its_defaults(fmu_dir, unzipped):
     finally:
         controller.close()
     assert all(math.isfinite(c) for c in commands)
+
+
+def test_the_shipped_biped_walk_system_is_the_experiment(fmu_dir, reference):
+    """orchestration/systems/biped_walk.json is the system ``biped-walk`` co-simulates
+    (vsaUT-II knees; the controller on the reference it ships, which is the passive walk's):
+    the same content, and the same run bit for bit over 0.5 s as the experiment on the
+    reference it computes. Regenerate the file from ``bw.biped_system(bw.WALK_CONTROL, None,
+    vsa=bw.KNEE_ACTUATORS["vsa"]).to_dict()`` when they change."""
+    from orchestration.cli import SYSTEMS_DIR
+    from orchestration.master import run
+    from orchestration.system import load_system
+    shipped = json.loads((SYSTEMS_DIR / "biped_walk.json").read_text())
+    expected = bw.biped_system(bw.WALK_CONTROL, None, vsa=bw.KNEE_ACTUATORS["vsa"]).to_dict()
+    assert {k: v for k, v in shipped.items() if k != "description"} == expected
+    ours = run(load_system(SYSTEMS_DIR / "biped_walk.json"), fmu_dir=fmu_dir, stop_time=0.5)
+    experiment = bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference[0], 0.5,
+                              vsa=bw.KNEE_ACTUATORS["vsa"])
+    for name in ("plant.x", "plant.y", "controller.zeta_cmd_left", "controller.hip_torque_cmd"):
+        assert np.array_equal(ours[name], experiment[name]), name
