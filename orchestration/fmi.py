@@ -8,12 +8,13 @@ to the next.
 """
 from __future__ import annotations
 
+import array
 import hashlib
 import itertools
 import os
 import shutil
 import tempfile
-from ctypes import byref, c_void_p
+from ctypes import byref, c_void_p, sizeof
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -37,6 +38,7 @@ CTYPES = {
     "Boolean": (fmi2Boolean, "fmi2GetBoolean", "fmi2SetBoolean"),
 }
 _OK_STATUSES = (0, 1)  # fmi2OK, fmi2Warning
+_ARRAY_CODES = {fmi2Real: "d", fmi2Integer: "i"}   # fmi2Boolean is fmi2Integer (C int)
 
 
 class FmiBackend:
@@ -189,8 +191,10 @@ class FmiInstance:
         self.values = [0] * len(names)
 
     def _readers_for(self, subset: list[str], names: list[str]) -> list:
-        """Per FMI type: (function, name, value references, count, buffer, positions in
-        ``names``) for the outputs ``subset``."""
+        """Per FMI type: (function, name, value references, count, buffer, the buffer's
+        memory as an array.array, positions in ``names``) for the outputs ``subset``. The
+        values are read back through the array (``tolist`` in one C call: indexing a ctypes
+        array builds each value in Python, 2.5 us for 22 doubles against 0.4 us)."""
         readers = []
         for fmi_type in CTYPES:
             group = [n for n in subset if self.variables[n].type == fmi_type]
@@ -198,8 +202,9 @@ class FmiInstance:
                 element, getter, _ = CTYPES[fmi_type]
                 vrs = (fmi2ValueReference * len(group))(
                     *[self.variables[n].valueReference for n in group])
+                memory = array.array(_ARRAY_CODES[element], bytes(sizeof(element) * len(group)))
                 readers.append((self._raw[getter], getter, vrs, len(group),
-                                (element * len(group))(),
+                                (element * len(group)).from_buffer(memory), memory,
                                 value_slots([names.index(n) for n in group])))
         return readers
 
@@ -253,14 +258,14 @@ class FmiInstance:
             self.values = self._read(self._feedthrough_readers, list(self.values))
 
     def _read(self, readers, values: list) -> list:
-        for function, name, vrs, count, buffer, slots in readers:
+        for function, name, vrs, count, buffer, memory, slots in readers:
             status = function(self.handle, vrs, count, buffer)
             if status > 1:
                 self._status(name, status)
             if slots.__class__ is slice:
-                values[slots] = buffer
+                values[slots] = memory.tolist()
             else:
-                store(values, slots, buffer)
+                store(values, slots, memory.tolist())
         return values
 
     def pull_inputs(self, new_point: bool = True) -> bool:
