@@ -7,8 +7,9 @@ knees from a passive reference), all on the 1 ms grid with events located:
   only), of the master in-process (the monolithic run) and of the co-simulation (the FMUs,
   kernels compiled inside them as the CLI runs them), and co-simulation / monolithic;
 * per FMU and step: a bare fmpy loop over the same FMUs (setReal/Integer/Boolean of the
-  connected inputs, fmi2GetFMUstate, fmi2DoStep, fmi2Get* of every output, fmi2FreeFMUstate
-  - what the master asks of the FMUs, without its exchange or event location), and the
+  connected inputs, fmi2GetFMUstate, fmi2DoStep, fmi2Get* of every output read back as the
+  master reads it (array.tolist), fmi2FreeFMUstate - what the master asks of the FMUs,
+  without its exchange or event location), and the
   master above it (co-simulation wall time minus the bare loop's, per FMU and step);
 * event-location iterations per event (median, max) from the event log.
 
@@ -16,6 +17,7 @@ Warm caches: FMUs built (fmus.build.cached_fmus), kernels compiled, before any t
 wall time is the best of two runs (the machine is shared).
 Run: python benchmarks/bench_master.py [--quick]   (--quick: a tenth of each run)
 """
+import array
 import ctypes
 import json
 import os
@@ -67,8 +69,11 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
         for fmi_type, (element, getter, _) in CTYPES.items():
             outs = [v for v in md.modelVariables if v.causality == "output" and v.type == fmi_type]
             if outs:
+                memory = array.array("d" if fmi_type == "Real" else "i",
+                                     bytes(ctypes.sizeof(element) * len(outs)))
                 reads.append((getattr(fmu, getter), (fmi2ValueReference * len(outs))(
-                    *[v.valueReference for v in outs]), len(outs), (element * len(outs))(),
+                    *[v.valueReference for v in outs]), len(outs),
+                    (element * len(outs)).from_buffer(memory), memory,
                     [f"{component.name}.{v.name}" for v in outs]))
         instances[component.name] = (fmu, variables, reads)
     feeds = {name: [] for name in instances}
@@ -86,9 +91,9 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
         writes[name] = groups
     latest = {}
     for fmu, _, reads in instances.values():
-        for getter, vrs, n, buffer, names in reads:
+        for getter, vrs, n, buffer, memory, names in reads:
             getter(fmu.component, vrs, n, buffer)
-            latest.update(zip(names, buffer))
+            latest.update(zip(names, memory.tolist()))
     order = [(instances[n][0], writes[n], instances[n][2], n) for n in system.ordering]
     steps = round(stop_time / system.step)
     h = system.step
@@ -102,9 +107,9 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
             state = fmi2FMUstate()
             fmu.fmi2GetFMUstate(fmu.component, ctypes.byref(state))
             fmu.fmi2DoStep(fmu.component, t, h, 0)
-            for getter, vrs, n, buffer, names in reads:
+            for getter, vrs, n, buffer, memory, names in reads:
                 getter(fmu.component, vrs, n, buffer)
-                latest.update(zip(names, buffer))
+                latest.update(zip(names, memory.tolist()))
             fmu.fmi2FreeFMUstate(fmu.component, ctypes.byref(state))
     elapsed = time.perf_counter() - start
     for fmu, _, _ in instances.values():
