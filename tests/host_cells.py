@@ -4,8 +4,9 @@ recorded at every communication point.
 
     python tests/host_cells.py HOST FILE OUT.npz [STOP_TIME]
 
-HOST is fmpy, libcosim (libcosimpy), ecos (ecospy) or fmutool (its -check; OUT gets no
-data). FILE is an .fmu or an .ssp (libcosim and ecos only). STOP_TIME replaces the file's
+HOST is fmpy, libcosim (libcosimpy), ecos (ecospy), fmutool (its -check; OUT gets no
+data), fmusim or fmucheck (the C hosts, their binaries in $FMUSIM and $FMUCHECK: release
+builds of github.com/modelica/Reference-FMUs and modelica-tools/FMUComplianceChecker). FILE is an .fmu or an .ssp (libcosim and ecos only). STOP_TIME replaces the file's
 own. OUT holds ``time`` and one array
 per output, ``instance.variable`` (``instance`` is the model identifier for an FMU alone).
 Imports only the host and numpy, so that it runs in any environment that has them; run as
@@ -140,7 +141,62 @@ def run_fmutool(fmu: str, stop_time=None) -> dict:
     return {}
 
 
-HOSTS = {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "fmutool": run_fmutool}
+def c_host_environment() -> dict:
+    """What a C host needs to load the FMUs: libpython preloaded, site-packages on the path."""
+    import os
+    import site
+    import sysconfig
+    libpython = os.path.join(sysconfig.get_config_var("LIBDIR"),
+                             sysconfig.get_config_var("INSTSONAME"))
+    return dict(os.environ, LD_PRELOAD=libpython,
+                PYTHONPATH=os.pathsep.join(site.getsitepackages()))
+
+
+def read_csv(path: str, model: str) -> dict:
+    """A C host's CSV result (a header of quoted names, "time" first) as the cells' dict."""
+    with open(path) as handle:
+        names = [n.strip().strip('"') for n in handle.readline().split(",")]
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {"time": data[:, 0], **{f"{model}.{n}": data[:, j]
+                                   for j, n in enumerate(names) if j > 0}}
+
+
+def run_c_host(command: list[str], out_csv: str, model: str) -> dict:
+    done = subprocess.run(command, capture_output=True, text=True, env=c_host_environment())
+    text = done.stdout + done.stderr
+    if done.returncode != 0:
+        raise SystemExit(f"{command[0]}: exit {done.returncode}\n{text[-3000:]}")
+    return read_csv(out_csv, model), text
+
+
+def run_fmusim(fmu: str, stop_time=None) -> dict:
+    """fmusim of the Modelica Reference-FMUs (its binary in $FMUSIM)."""
+    import os
+    model, step, stop, _ = fmu_experiment(fmu)
+    out = fmu + ".fmusim.csv"
+    result, _ = run_c_host([os.environ["FMUSIM"], "--interface-type", "cs", "--stop-time",
+                            repr(stop_time or stop), "--output-interval", repr(step),
+                            "--output-file", out, fmu], out, model)
+    return result
+
+
+def run_fmucheck(fmu: str, stop_time=None) -> dict:
+    """The FMI Compliance Checker (its binary in $FMUCHECK): no error and no warning, from
+    the checker or reported by the FMU."""
+    import os
+    model, step, stop, _ = fmu_experiment(fmu)
+    out = fmu + ".fmucheck.csv"
+    result, text = run_c_host([os.environ["FMUCHECK"], "-h", repr(step), "-s",
+                               repr(stop_time or stop), "-n", "0", "-o", out, fmu], out, model)
+    summary = text[text.find("FMU check summary"):]
+    if not all(line in summary for line in ("0 warning(s) and error(s)", "0 Warning(s)",
+                                            "0 Error(s)")):
+        raise SystemExit(f"fmuCheck reported problems:\n{summary or text[-3000:]}")
+    return result
+
+
+HOSTS = {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "fmutool": run_fmutool,
+         "fmusim": run_fmusim, "fmucheck": run_fmucheck}
 
 
 def main(argv: list[str]) -> int:

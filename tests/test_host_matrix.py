@@ -1,6 +1,6 @@
-"""The host matrix of issue 11 for the hosts that install from the package index: every FMU
-from its defaults in fmpy, libcosim (libcosimpy), ecos (ecospy) and fmutool's check, and
-every shipped system's SSP in libcosim and ecos. Each cell runs in a subprocess
+"""The host matrix of issue 11: every FMU from its defaults in fmpy, libcosim (libcosimpy),
+ecos (ecospy), fmutool's check and, where their binaries are given ($FMUSIM, $FMUCHECK),
+fmusim and the FMI Compliance Checker; every shipped system's SSP in libcosim and ecos. Each cell runs in a subprocess
 (tests/host_cells.py; a host crash fails its cell, not the run) and must exit 0.
 
 Agreement: an FMU alone runs the same steps in every host, so libcosim and ecos must
@@ -111,6 +111,24 @@ def test_fmu_from_its_defaults_in_fmpy(fmpy_results, name):
 def test_fmu_from_its_defaults_agrees_with_fmpy(hosts, fmu_dir, fmpy_results, tmp_path, host,
                                                 name):
     result = run_cell(hosts, host, fmu_dir / f"{name}.fmu", tmp_path / "cell.npz")
+    worst, where = worst_difference(result, fmpy_results[name])
+    assert worst <= TOLERANCE, f"{host} {name}: {where} differs by {worst:.3g}"
+
+
+@pytest.mark.parametrize("host", ["fmusim", "fmucheck"])
+@pytest.mark.parametrize("name", FMUS)
+def test_fmu_from_its_defaults_in_a_c_host_agrees_with_fmpy(fmu_dir, fmpy_results, tmp_path,
+                                                           host, name):
+    """fmusim and the FMI Compliance Checker (0 errors, 0 warnings from the checker and the
+    FMU): their binaries are not on the package index, so these cells run where $FMUSIM or
+    $FMUCHECK names one (docs/fmus.md, "Host matrix"); the libpython preload and PYTHONPATH
+    are set by the cell."""
+    binary = os.environ.get(host.upper())
+    if not binary:
+        pytest.skip(f"set {host.upper()} to the {host} binary to run this cell")
+    fmu = tmp_path / f"{name}.fmu"       # the C hosts write their CSV beside the FMU
+    fmu.write_bytes((fmu_dir / f"{name}.fmu").read_bytes())
+    result = run_cell({host: ""}, host, fmu, tmp_path / "cell.npz")
     worst, where = worst_difference(result, fmpy_results[name])
     assert worst <= TOLERANCE, f"{host} {name}: {where} differs by {worst:.3g}"
 
