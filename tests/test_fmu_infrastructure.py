@@ -95,6 +95,15 @@ def test_every_real_has_a_declared_unit(fmu_dir):
     assert base == {"kg": "1", "m": "2", "s": "-2", "rad": "-1"}
 
 
+def test_every_fmu_declares_a_unit_with_its_base_unit_on_every_real(fmu_dir):
+    for fmu in sorted(fmu_dir.glob("*.fmu")):
+        root = _model_description_root(fmu)
+        units = {unit.get("name"): unit.find("BaseUnit") for unit in root.iter("Unit")}
+        for real in root.iter("Real"):
+            assert real.get("unit") in units, (fmu.name, real.get("unit"))
+        assert all(base is not None for base in units.values()), (fmu.name, units)
+
+
 def test_every_variable_has_a_description(fmu_dir):
     for fmu in sorted(fmu_dir.glob("*.fmu")):
         for variable in _model_description_root(fmu).iter("ScalarVariable"):
