@@ -28,7 +28,6 @@ import os
 import re
 import shutil
 import sys
-import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -38,6 +37,8 @@ import pythonfmu
 from pythonfmu.builder import FmuBuilder
 
 from plant.cache import cache_root
+
+from .export_library import library_path
 
 FMUS_DIR = Path(__file__).resolve().parent
 PROJECT_ROOT = FMUS_DIR.parent
@@ -113,7 +114,7 @@ def sources_digest() -> str:
     """A hash of everything a built FMU is made of: the FMU scripts, the vendorable
     packages, the build itself, the export library and the pythonfmu version."""
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    digest.update(export_library().read_bytes())
+    digest.update(library_path().read_bytes())
     files = sorted(FMUS_DIR.glob("*.py"))
     for package in VENDORABLE_PACKAGES:
         files += sorted((PROJECT_ROOT / package).rglob("*.py"))
@@ -227,15 +228,6 @@ def _isolated_imports(script_module: str, package: str):
             del sys.modules[module]
 
 
-def export_library() -> Path:
-    """The project's FMI export library, compiled by ``pip install`` (setup.py)."""
-    path = FMUS_DIR / f"vskwalk_fmi2{sysconfig.get_config_var('EXT_SUFFIX')}"
-    if not path.is_file():
-        raise BuildError(f"the FMI export library {path.name} is not built: install the "
-                         f"project (pip install -e {PROJECT_ROOT})")
-    return path
-
-
 def finish_archive(archive: Path, name: str):
     """Rewrite ``archive`` with the project's export library as its only binary
     (binaries/linux64/<name>.so, in place of pythonfmu's), sorted entries, fixed
@@ -243,7 +235,7 @@ def finish_archive(archive: Path, name: str):
     with zipfile.ZipFile(archive) as source:
         entries = [(info.filename, source.read(info)) for info in source.infolist()
                    if not info.filename.startswith("binaries/")]
-    entries.append((f"binaries/linux64/{name}.so", export_library().read_bytes()))
+    entries.append((f"binaries/linux64/{name}.so", library_path().read_bytes()))
     with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as target:
         for filename, data in sorted(entries):
             info = zipfile.ZipInfo(filename, date_time=_ZIP_EPOCH)

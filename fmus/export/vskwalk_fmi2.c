@@ -14,9 +14,11 @@
  *    Py_FinalizeEx at unload, with numpy, scipy and numba loaded, crashes C hosts at exit).
  *
  * The Python side of the protocol is the ComponentSlave methods named _export_*; this file
- * knows nothing of the models. Written from the FMI 2.0.4 standard; the Python C API only.
+ * knows nothing of the models. Written from the FMI 2.0.4 standard and CPython's limited C API
+ * (the stable ABI, abi3), so one binary serves every CPython from 3.11 on.
  */
 #define PY_SSIZE_T_CLEAN
+#define Py_LIMITED_API 0x030B0000   /* the stable ABI of CPython >= 3.11: one binary for all */
 #include <Python.h>
 
 #include <stdarg.h>
@@ -97,6 +99,14 @@ typedef struct {
     double time;
 } State;
 
+/* *slot = value, releasing the object *slot held (GIL held). */
+static void replace_reference(PyObject **slot, PyObject *value)
+{
+    PyObject *old = *slot;
+    *slot = value;
+    Py_XDECREF(old);
+}
+
 /* ---- logging ----------------------------------------------------------------------------- */
 static void log_message(Instance *ins, fmi2Status status, const char *category, const char *text)
 {
@@ -118,18 +128,18 @@ static void log_format(Instance *ins, fmi2Status status, const char *fmt, ...)
 /* Pass the messages the slave queued to the host's logger and empty the queue (GIL held). */
 static void flush_log_queue(Instance *ins)
 {
-    Py_ssize_t count = PyList_GET_SIZE(ins->log_queue);
+    Py_ssize_t count = PyList_Size(ins->log_queue);
     for (Py_ssize_t i = 0; i < count; i++) {
-        PyObject *entry = PyList_GET_ITEM(ins->log_queue, i);
+        PyObject *entry = PyList_GetItem(ins->log_queue, i);
         PyObject *status = PyObject_GetAttrString(entry, "status");
         PyObject *category = PyObject_GetAttrString(entry, "category");
         PyObject *message = PyObject_GetAttrString(entry, "msg");
         if (status && category && message) {
             long code = PyLong_AsLong(status);
-            const char *cat = PyUnicode_Check(category) ? PyUnicode_AsUTF8(category) : "logAll";
+            const char *cat = PyUnicode_Check(category) ? PyUnicode_AsUTF8AndSize(category, NULL) : "logAll";
             PyObject *text = PyObject_Str(message);
             if (text != NULL) {
-                const char *utf8 = PyUnicode_AsUTF8(text);
+                const char *utf8 = PyUnicode_AsUTF8AndSize(text, NULL);
                 if (utf8 != NULL)
                     log_message(ins, (code >= 0 && code <= fmi2Fatal) ? (fmi2Status)code
                                                                      : fmi2Warning,
@@ -152,15 +162,17 @@ static fmi2Status python_failure(Instance *ins, const char *function)
     PyObject *type, *value, *traceback;
     PyErr_Fetch(&type, &value, &traceback);
     PyErr_NormalizeException(&type, &value, &traceback);
-    const char *type_name = type ? ((PyTypeObject *)type)->tp_name : "error";
-    const char *dot = strrchr(type_name, '.');
+    PyObject *name = type ? PyObject_GetAttrString(type, "__name__") : NULL;
+    const char *type_name = name && PyUnicode_Check(name) ? PyUnicode_AsUTF8AndSize(name, NULL) : NULL;
     PyObject *text = value ? PyObject_Str(value) : NULL;
-    const char *message = text ? PyUnicode_AsUTF8(text) : NULL;
+    const char *message = text ? PyUnicode_AsUTF8AndSize(text, NULL) : NULL;
+    PyErr_Clear();
     if (ins->log_queue != NULL)
         flush_log_queue(ins);
-    log_format(ins, fmi2Error, "%s failed: %s: %s", function, dot ? dot + 1 : type_name,
+    log_format(ins, fmi2Error, "%s failed: %s: %s", function, type_name ? type_name : "error",
                message ? message : "(no message)");
     Py_XDECREF(text);
+    Py_XDECREF(name);
     Py_XDECREF(type);
     Py_XDECREF(value);
     Py_XDECREF(traceback);
@@ -201,12 +213,12 @@ static int store_value(Instance *ins, Py_ssize_t i, PyObject *value)
 
 static int store_outputs(Instance *ins, PyObject *outputs)
 {
-    if (!PyTuple_Check(outputs) || PyTuple_GET_SIZE(outputs) != ins->n_outputs) {
+    if (!PyTuple_Check(outputs) || PyTuple_Size(outputs) != ins->n_outputs) {
         PyErr_SetString(PyExc_TypeError, "the slave returned no tuple of every output");
         return -1;
     }
     for (Py_ssize_t k = 0; k < ins->n_outputs; k++)
-        if (store_value(ins, ins->outputs[k], PyTuple_GET_ITEM(outputs, k)) < 0)
+        if (store_value(ins, ins->outputs[k], PyTuple_GetItem(outputs, k)) < 0)
             return -1;
     ins->outputs_fresh = 1;
     return 0;
@@ -214,12 +226,12 @@ static int store_outputs(Instance *ins, PyObject *outputs)
 
 static int store_all(Instance *ins, PyObject *values)
 {
-    if (!PyTuple_Check(values) || PyTuple_GET_SIZE(values) != ins->n) {
+    if (!PyTuple_Check(values) || PyTuple_Size(values) != ins->n) {
         PyErr_SetString(PyExc_TypeError, "the slave returned no tuple of every value");
         return -1;
     }
     for (Py_ssize_t i = 0; i < ins->n; i++)
-        if (store_value(ins, i, PyTuple_GET_ITEM(values, i)) < 0)
+        if (store_value(ins, i, PyTuple_GetItem(values, i)) < 0)
             return -1;
     ins->outputs_fresh = 1;
     return 0;
@@ -252,8 +264,8 @@ static PyObject *take_pending(Instance *ins)
     }
     for (Py_ssize_t k = 0; k < ins->n_pending; k++) {
         Py_ssize_t i = ins->pending[k];
-        PyTuple_SET_ITEM(indices, k, PyLong_FromSsize_t(i));
-        PyTuple_SET_ITEM(values, k, python_value(ins, i));
+        PyTuple_SetItem(indices, k, PyLong_FromSsize_t(i));
+        PyTuple_SetItem(values, k, python_value(ins, i));
         ins->is_pending[i] = 0;
     }
     ins->n_pending = 0;
@@ -266,9 +278,8 @@ static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObje
     PyObject *pending = take_pending(ins);
     if (pending == NULL)
         return NULL;
-    PyObject *args[3] = {pending, a, b};
-    size_t nargs = a == NULL ? 1 : (b == NULL ? 2 : 3);
-    PyObject *result = PyObject_Vectorcall(method, args, nargs, NULL);
+    /* a NULL a (or b) ends the argument list */
+    PyObject *result = PyObject_CallFunctionObjArgs(method, pending, a, b, NULL);
     Py_DECREF(pending);
     PyObject *type, *value, *traceback;
     PyErr_Fetch(&type, &value, &traceback);   /* the queue is read with no exception set */
@@ -415,7 +426,7 @@ static int read_layout(Instance *ins)
     ins->pending = calloc(n_types + 1, sizeof(Py_ssize_t));
     ins->reals = calloc(n_types + 1, sizeof(double));
     ins->ints = calloc(n_types + 1, sizeof(int));
-    ins->n_outputs = PyTuple_GET_SIZE(outputs);
+    ins->n_outputs = PyTuple_Size(outputs);
     ins->outputs = calloc(ins->n_outputs + 1, sizeof(Py_ssize_t));
     if (!ins->types || !ins->settable || !ins->is_pending || !ins->pending || !ins->reals
         || !ins->ints || !ins->outputs) {
@@ -426,7 +437,7 @@ static int read_layout(Instance *ins)
     memcpy(ins->types, types, n_types);
     memcpy(ins->settable, settable, n_types);
     for (Py_ssize_t k = 0; k < ins->n_outputs; k++) {
-        Py_ssize_t i = PyLong_AsSsize_t(PyTuple_GET_ITEM(outputs, k));
+        Py_ssize_t i = PyLong_AsSsize_t(PyTuple_GetItem(outputs, k));
         if (i < 0 || i >= ins->n) {
             Py_DECREF(layout);
             if (!PyErr_Occurred())
@@ -814,7 +825,7 @@ static PyObject *reference_tuple(const fmi2ValueReference vr[], size_t nvr)
     if (indices == NULL)
         return NULL;
     for (size_t k = 0; k < nvr; k++)
-        PyTuple_SET_ITEM(indices, k, PyLong_FromUnsignedLong(vr[k]));
+        PyTuple_SetItem(indices, k, PyLong_FromUnsignedLong(vr[k]));
     return indices;
 }
 
@@ -829,19 +840,19 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
     PyObject *indices = reference_tuple(vr, nvr);
     PyObject *strings = indices ? call_slave(ins, ins->m_get_strings, indices, NULL) : NULL;
     Py_XDECREF(indices);
-    if (strings != NULL && (!PyTuple_Check(strings) || PyTuple_GET_SIZE(strings) != (Py_ssize_t)nvr)) {
+    if (strings != NULL && (!PyTuple_Check(strings) || PyTuple_Size(strings) != (Py_ssize_t)nvr)) {
         PyErr_SetString(PyExc_TypeError, "the slave returned no tuple of strings");
         Py_CLEAR(strings);
     }
     for (size_t k = 0; strings != NULL && k < nvr; k++) {
-        value[k] = PyUnicode_AsUTF8(PyTuple_GET_ITEM(strings, k));
+        value[k] = PyUnicode_AsUTF8AndSize(PyTuple_GetItem(strings, k), NULL);
         if (value[k] == NULL)
             Py_CLEAR(strings);
     }
     if (strings == NULL) {
         status = python_failure(ins, "fmi2GetString");
     } else {
-        Py_XSETREF(ins->strings, strings);   /* the texts stay valid until the next call */
+        replace_reference(&ins->strings, strings);   /* the texts stay valid until the next call */
         ins->outputs_fresh = 0;   /* the pending values went to Python with the call */
     }
     PyGILState_Release(gil);
@@ -865,7 +876,7 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
         if (text == NULL)
             Py_CLEAR(texts);
         else
-            PyTuple_SET_ITEM(texts, k, text);
+            PyTuple_SetItem(texts, k, text);
     }
     PyGILState_Release(gil);
     if (indices == NULL || texts == NULL) {
@@ -899,17 +910,17 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
     fmi2Status status = fmi2OK;
     /* (running, outputs): running False is the model's own end (a fall): the step is done,
      * the outputs are its last values, and the FMU reports Terminated */
-    if (result == NULL || !PyTuple_Check(result) || PyTuple_GET_SIZE(result) != 2) {
+    if (result == NULL || !PyTuple_Check(result) || PyTuple_Size(result) != 2) {
         if (result != NULL && !PyErr_Occurred())
             PyErr_SetString(PyExc_TypeError, "_export_step returned no (running, outputs)");
         status = python_failure(ins, "fmi2DoStep");
         ins->outputs_fresh = 0;
-    } else if (store_outputs(ins, PyTuple_GET_ITEM(result, 1)) < 0) {
+    } else if (store_outputs(ins, PyTuple_GetItem(result, 1)) < 0) {
         status = python_failure(ins, "fmi2DoStep");
         ins->outputs_fresh = 0;
     } else {
         ins->time = currentCommunicationPoint + communicationStepSize;
-        if (!PyObject_IsTrue(PyTuple_GET_ITEM(result, 0))) {
+        if (!PyObject_IsTrue(PyTuple_GetItem(result, 0))) {
             ins->terminated = 1;
             status = fmi2Discard;
         }
@@ -1005,7 +1016,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
         if (FMUstate == NULL || *FMUstate == NULL)
             free_state(state);
     } else {
-        Py_XSETREF(state->state, snapshot);
+        replace_reference(&state->state, snapshot);
         memcpy(state->reals, ins->reals, ins->n * sizeof(double));
         memcpy(state->ints, ins->ints, ins->n * sizeof(int));
         state->outputs_fresh = ins->outputs_fresh;
@@ -1070,7 +1081,7 @@ static size_t header_size(Instance *ins)
 
 static PyObject *state_bytes(Instance *ins, State *state)
 {
-    PyObject *payload = PyObject_CallOneArg(ins->m_serialize, state->state);
+    PyObject *payload = PyObject_CallFunctionObjArgs(ins->m_serialize, state->state, NULL);
     if (payload != NULL && !PyBytes_Check(payload)) {
         PyErr_SetString(PyExc_TypeError, "_export_serialize returned no bytes");
         Py_CLEAR(payload);
@@ -1093,7 +1104,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUst
     if (payload == NULL)
         status = python_failure(ins, "fmi2SerializedFMUstateSize");
     else
-        *size = header_size(ins) + (size_t)PyBytes_GET_SIZE(payload);
+        *size = header_size(ins) + (size_t)PyBytes_Size(payload);
     Py_XDECREF(payload);
     PyGILState_Release(gil);
     return status;
@@ -1113,9 +1124,9 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
     fmi2Status status = fmi2OK;
     if (payload == NULL) {
         status = python_failure(ins, "fmi2SerializeFMUstate");
-    } else if (size < header_size(ins) + (size_t)PyBytes_GET_SIZE(payload)) {
+    } else if (size < header_size(ins) + (size_t)PyBytes_Size(payload)) {
         log_format(ins, fmi2Error, "fmi2SerializeFMUstate: %zu bytes given, %zu needed", size,
-                   header_size(ins) + (size_t)PyBytes_GET_SIZE(payload));
+                   header_size(ins) + (size_t)PyBytes_Size(payload));
         status = fmi2Error;
     } else {
         char *p = serializedState;
@@ -1130,7 +1141,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
             memcpy(p, &v, sizeof v);
             p += sizeof v;
         }
-        memcpy(p, PyBytes_AS_STRING(payload), (size_t)PyBytes_GET_SIZE(payload));
+        memcpy(p, PyBytes_AsString(payload), (size_t)PyBytes_Size(payload));
     }
     Py_XDECREF(payload);
     PyGILState_Release(gil);
@@ -1172,7 +1183,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
     state->terminated = flags[1];
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *payload = PyBytes_FromStringAndSize(p, (Py_ssize_t)(size - header_size(ins)));
-    state->state = payload ? PyObject_CallOneArg(ins->m_deserialize, payload) : NULL;
+    state->state = payload ? PyObject_CallFunctionObjArgs(ins->m_deserialize, payload, NULL) : NULL;
     Py_XDECREF(payload);
     fmi2Status status = fmi2OK;
     if (state->state == NULL) {
