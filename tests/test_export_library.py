@@ -43,3 +43,56 @@ def test_a_rebuild_from_the_source_exports_the_same_fmi_functions(tmp_path):
     shipped = _fmi_symbols(el.LIBRARY)
     assert _fmi_symbols(rebuilt) == shipped
     assert len(shipped) == 34 and "fmi2DoStep" in shipped   # every FMI 2.0 CS function
+
+
+def test_a_long_run_of_every_call_leaks_no_python_object(fmu_dir, unzipped):
+    """Set, state get/set/serialise/deserialise/free, step, get: 1000 rounds on SslipPlant
+    leave Python's allocated memory where it was (tracemalloc sees every object the library
+    creates; a reference kept per round would add hundreds of bytes a round)."""
+    import ctypes
+    import gc
+    import tracemalloc
+
+    from fmpy.fmi2 import fmi2FMUstate, fmi2Real, fmi2ValueReference
+
+    from fmu_host import Instance
+    plant = Instance(fmu_dir / "SslipPlant.fmu", unzipped["SslipPlant"], name="leak")
+    plant.initialize()
+    fmu, c = plant.fmu, plant.fmu.component
+    variables = plant.description.modelVariables
+    outputs = [v.valueReference for v in variables if v.causality == "output" and v.type == "Real"]
+    inputs = [v.valueReference for v in variables if v.causality == "input" and v.type == "Real"]
+    vo, bo = (fmi2ValueReference * len(outputs))(*outputs), (fmi2Real * len(outputs))()
+    vi, bi = (fmi2ValueReference * len(inputs))(*inputs), (fmi2Real * len(inputs))()
+    fmu.fmi2GetReal(c, vi, len(inputs), bi)
+    size = ctypes.c_size_t()
+
+    def round_of_calls(k, h=1e-3):
+        assert fmu.fmi2SetReal(c, vi, len(inputs), bi) == 0
+        state, copy = fmi2FMUstate(), fmi2FMUstate()
+        assert fmu.fmi2GetFMUstate(c, ctypes.byref(state)) == 0
+        assert fmu.fmi2DoStep(c, k * h, h, 0) == 0
+        assert fmu.fmi2GetReal(c, vo, len(outputs), bo) == 0
+        assert fmu.fmi2SetFMUstate(c, state) == 0
+        assert fmu.fmi2DoStep(c, k * h, h, 0) == 0
+        assert fmu.fmi2SerializedFMUstateSize(c, state, ctypes.byref(size)) == 0
+        data = (ctypes.c_char * size.value)()
+        assert fmu.fmi2SerializeFMUstate(c, state, data, size) == 0
+        assert fmu.fmi2DeSerializeFMUstate(c, data, size, ctypes.byref(copy)) == 0
+        assert fmu.fmi2FreeFMUstate(c, ctypes.byref(copy)) == 0
+        assert fmu.fmi2FreeFMUstate(c, ctypes.byref(state)) == 0
+
+    try:
+        for k in range(200):
+            round_of_calls(k)
+        gc.collect()
+        tracemalloc.start()
+        before = tracemalloc.get_traced_memory()[0]
+        for k in range(200, 1200):
+            round_of_calls(k)
+        gc.collect()
+        grown = tracemalloc.get_traced_memory()[0] - before
+        tracemalloc.stop()
+    finally:
+        plant.close()
+    assert grown < 20_000, f"{grown} bytes more after 1000 rounds"

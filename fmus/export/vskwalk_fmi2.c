@@ -269,7 +269,10 @@ static PyObject *take_pending(Instance *ins)
         ins->is_pending[i] = 0;
     }
     ins->n_pending = 0;
-    return PyTuple_Pack(2, indices, values);
+    PyObject *pending = PyTuple_Pack(2, indices, values);
+    Py_DECREF(indices);
+    Py_DECREF(values);
+    return pending;
 }
 
 /* Call a slave method with the pending values first, then args (GIL held). New reference. */
