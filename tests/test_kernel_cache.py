@@ -45,14 +45,10 @@ def test_compiled_kernels_are_reused_by_the_next_host_process(fmu_dir, tmp_path)
 
 
 def test_an_unwritable_cache_folder_only_costs_the_cache(fmu_dir, tmp_path):
-    cache = tmp_path / "read-only"
-    cache.mkdir()
-    cache.chmod(0o555)
-    try:
-        if os.access(cache, os.W_OK):
-            pytest.skip("this user can write anywhere (root)")
-        result = fmpy_run(fmu_dir / "SslipPlant.fmu", cache)
-        assert result["misses"] > 0
-        assert not (cache / "numba").exists()
-    finally:
-        cache.chmod(0o755)
+    """A cache folder that cannot be created (its parent is a file: refused even to root)
+    leaves numba its own places; the run compiles and succeeds."""
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("")
+    result = fmpy_run(fmu_dir / "SslipPlant.fmu", blocker / "cache")
+    assert result["misses"] > 0
+    assert blocker.is_file()
