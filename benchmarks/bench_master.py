@@ -14,7 +14,7 @@ knees from a passive reference), all on the 1 ms grid with events located:
 * event-location iterations per event (median, max) from the event log.
 
 Warm caches: FMUs built (fmus.build.cached_fmus), kernels compiled, before any timing; each
-wall time is the best of two runs (the machine is shared).
+wall time is the best of three runs (the machine is shared).
 Run: python benchmarks/bench_master.py [--quick]   (--quick: a tenth of each run)
 """
 import array
@@ -118,10 +118,16 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
     return elapsed
 
 
+RUNS = 3   # each wall time is the best of RUNS runs: the machine is shared (±20 % run to run)
+
+
 def best(fn):
-    """(best wall seconds of two runs, the result of the last)."""
-    (t1, _), (t2, out) = timed(fn), timed(fn)
-    return min(t1, t2), out
+    """(best wall seconds of RUNS runs, the result of the last)."""
+    times = []
+    for _ in range(RUNS):
+        elapsed, out = timed(fn)
+        times.append(elapsed)
+    return min(times), out
 
 
 def iterations(result) -> str:
@@ -134,7 +140,7 @@ def iterations(result) -> str:
 def report(name, stop_time, system, fmu_dir, t_local, local, t_cosim, cosim, t_floor=None):
     n_fmus = len(system.components)
     steps = round(stop_time / system.step)
-    t_bare = min(bare_fmpy_loop(system, fmu_dir, stop_time) for _ in range(2))
+    t_bare = min(bare_fmpy_loop(system, fmu_dir, stop_time) for _ in range(RUNS))
     print(f"\n{name} ({stop_time:g} s simulated, {n_fmus} FMUs, h = {system.step * 1e3:g} ms)")
     if t_floor is not None:
         print(f"  compiled floor      {t_floor:8.3f} s   {stop_time / t_floor:8.1f}x real time")
