@@ -96,3 +96,40 @@ def test_a_long_run_of_every_call_leaks_no_python_object(fmu_dir, unzipped):
     finally:
         plant.close()
     assert grown < 20_000, f"{grown} bytes more after 1000 rounds"
+
+
+def test_reset_returns_the_instance_to_its_defaults(fmu_dir, unzipped):
+    """fmi2Reset: the parameters set before are gone, and a run after it is the run of a
+    fresh instance, bit for bit."""
+    from fmu_host import Instance
+
+    def run(instance, **parameters):
+        instance.initialize(**parameters)
+        for k in range(50):
+            instance.fmu.doStep(k * 1e-3, 1e-3)
+        return instance.get_reals(["x", "y", "vx", "vy"])
+
+    fresh = Instance(fmu_dir / "SslipPlant.fmu", unzipped["SslipPlant"], name="fresh")
+    reused = Instance(fmu_dir / "SslipPlant.fmu", unzipped["SslipPlant"], name="reused")
+    try:
+        expected = run(fresh)
+        changed = run(reused, vx0=0.9)
+        assert changed != expected
+        reused.fmu.reset()
+        assert run(reused) == expected
+    finally:
+        fresh.close()
+        reused.close()
+
+
+def test_strings_pass_through_the_library(fmu_dir, unzipped):
+    """fmi2SetString / fmi2GetString (they always go to Python): a value set is read back,
+    and the texts stay valid until the next call."""
+    from fmu_host import Instance
+    plant = Instance(fmu_dir / "BipedPlant.fmu", unzipped["BipedPlant"], name="strings")
+    try:
+        assert plant.get_string("state0") == ""
+        plant.set(state0="[1, 2]")
+        assert plant.get_string("state0") == "[1, 2]"
+    finally:
+        plant.close()
