@@ -15,8 +15,12 @@ a subprocess by tests/test_host_matrix.py, where a host crash cannot take the te
 from __future__ import annotations
 
 import io
+import os
+import site
 import subprocess
 import sys
+import sysconfig
+import tempfile
 import zipfile
 from xml.etree import ElementTree
 
@@ -143,9 +147,6 @@ def run_fmutool(fmu: str, stop_time=None) -> dict:
 
 def c_host_environment() -> dict:
     """What a C host needs to load the FMUs: libpython preloaded, site-packages on the path."""
-    import os
-    import site
-    import sysconfig
     libpython = os.path.join(sysconfig.get_config_var("LIBDIR"),
                              sysconfig.get_config_var("INSTSONAME"))
     return dict(os.environ, LD_PRELOAD=libpython,
@@ -161,33 +162,36 @@ def read_csv(path: str, model: str) -> dict:
                                    for j, n in enumerate(names) if j > 0}}
 
 
-def run_c_host(command: list[str], out_csv: str, model: str) -> dict:
-    done = subprocess.run(command, capture_output=True, text=True, env=c_host_environment())
-    text = done.stdout + done.stderr
-    if done.returncode != 0:
-        raise SystemExit(f"{command[0]}: exit {done.returncode}\n{text[-3000:]}")
-    return read_csv(out_csv, model), text
+def run_c_host(arguments, fmu: str, model: str) -> tuple[dict, str]:
+    """Run a C host on ``fmu``; ``arguments(csv)`` is its command line writing ``csv``.
+    (The result and the host's output.)"""
+    with tempfile.TemporaryDirectory() as folder:
+        csv = os.path.join(folder, "result.csv")
+        command = arguments(csv)
+        done = subprocess.run(command, capture_output=True, text=True,
+                              env=c_host_environment())
+        text = done.stdout + done.stderr
+        if done.returncode != 0:
+            raise SystemExit(f"{command[0]}: exit {done.returncode}\n{text[-3000:]}")
+        return read_csv(csv, model), text
 
 
 def run_fmusim(fmu: str, stop_time=None) -> dict:
     """fmusim of the Modelica Reference-FMUs (its binary in $FMUSIM)."""
-    import os
     model, step, stop, _ = fmu_experiment(fmu)
-    out = fmu + ".fmusim.csv"
-    result, _ = run_c_host([os.environ["FMUSIM"], "--interface-type", "cs", "--stop-time",
-                            repr(stop_time or stop), "--output-interval", repr(step),
-                            "--output-file", out, fmu], out, model)
+    result, _ = run_c_host(lambda csv: [
+        os.environ["FMUSIM"], "--interface-type", "cs", "--stop-time", repr(stop_time or stop),
+        "--output-interval", repr(step), "--output-file", csv, fmu], fmu, model)
     return result
 
 
 def run_fmucheck(fmu: str, stop_time=None) -> dict:
     """The FMI Compliance Checker (its binary in $FMUCHECK): no error and no warning, from
     the checker or reported by the FMU."""
-    import os
     model, step, stop, _ = fmu_experiment(fmu)
-    out = fmu + ".fmucheck.csv"
-    result, text = run_c_host([os.environ["FMUCHECK"], "-h", repr(step), "-s",
-                               repr(stop_time or stop), "-n", "0", "-o", out, fmu], out, model)
+    result, text = run_c_host(lambda csv: [
+        os.environ["FMUCHECK"], "-h", repr(step), "-s", repr(stop_time or stop), "-n", "0",
+        "-o", csv, fmu], fmu, model)
     summary = text[text.find("FMU check summary"):]
     if not all(line in summary for line in ("0 warning(s) and error(s)", "0 Warning(s)",
                                             "0 Error(s)")):

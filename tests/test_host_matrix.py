@@ -126,9 +126,7 @@ def test_fmu_from_its_defaults_in_a_c_host_agrees_with_fmpy(fmu_dir, fmpy_result
     binary = os.environ.get(host.upper())
     if not binary:
         pytest.skip(f"set {host.upper()} to the {host} binary to run this cell")
-    fmu = tmp_path / f"{name}.fmu"       # the C hosts write their CSV beside the FMU
-    fmu.write_bytes((fmu_dir / f"{name}.fmu").read_bytes())
-    result = run_cell({host: ""}, host, fmu, tmp_path / "cell.npz")
+    result = run_cell({host: ""}, host, fmu_dir / f"{name}.fmu", tmp_path / "cell.npz")
     worst, where = worst_difference(result, fmpy_results[name])
     assert worst <= TOLERANCE, f"{host} {name}: {where} differs by {worst:.3g}"
 
