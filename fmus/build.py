@@ -9,7 +9,9 @@ under a package name unique to it (``KneeActuator`` → ``kneeactuator_vsk``)::
     resources/kneeactuator_vsk/base.py    fmus/base.py
     resources/kneeactuator_vsk/plant/...  plant/, _jit.py: numba only with VSKWALK_FMU_NUMBA=1
     resources/pythonfmu/...               added by pythonfmu
-    binaries/linux64/KneeActuator.so      the project's export library (fmus/export/)
+    binaries/linux64/KneeActuator.so      the loader of the project's export library
+    binaries/linux64/vskwalk_fmi2.so      the export library (fmus/export/)
+    resources/vskwalk_python.txt          the libpython and site-packages a C host loads
 
 Imports are rewritten textually: ``from plant.x import``, ``import plant.x as y`` and
 ``from fmus.base import`` become imports from the unique package. Only numpy and scipy
@@ -27,7 +29,9 @@ import hashlib
 import os
 import re
 import shutil
+import site
 import sys
+import sysconfig
 import tempfile
 import zipfile
 from pathlib import Path
@@ -38,7 +42,7 @@ from pythonfmu.builder import FmuBuilder
 
 from plant.cache import cache_root
 
-from .export_library import library_path
+from .export_library import LIBRARY_IN_FMU, library_path, loader_path
 
 FMUS_DIR = Path(__file__).resolve().parent
 PROJECT_ROOT = FMUS_DIR.parent
@@ -114,7 +118,9 @@ def sources_digest() -> str:
     """A hash of everything a built FMU is made of: the FMU scripts, the vendorable
     packages, the build itself, the export library and the pythonfmu version."""
     digest = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
-    digest.update(library_path().read_bytes())
+    for part in (library_path().read_bytes(), loader_path().read_bytes(),
+                 python_for_c_hosts().encode()):
+        digest.update(part)
     files = sorted(FMUS_DIR.glob("*.py"))
     for package in VENDORABLE_PACKAGES:
         files += sorted((PROJECT_ROOT / package).rglob("*.py"))
@@ -228,14 +234,26 @@ def _isolated_imports(script_module: str, package: str):
             del sys.modules[module]
 
 
+def python_for_c_hosts() -> str:
+    """``resources/vskwalk_python.txt``, read by the loader in a C host: the shared libpython
+    of this Python (empty if it has none), then its site-packages folders, one per line."""
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    libpython = os.path.join(libdir, soname) if libdir and soname and ".so" in soname else ""
+    return "\n".join([libpython if os.path.isfile(libpython) else "",
+                      *site.getsitepackages()]) + "\n"
+
+
 def finish_archive(archive: Path, name: str):
-    """Rewrite ``archive`` with the project's export library as its only binary
-    (binaries/linux64/<name>.so, in place of pythonfmu's), sorted entries, fixed
+    """Rewrite ``archive`` with the project's binaries in place of pythonfmu's: the loader as
+    binaries/linux64/<name>.so, the export library beside it, the Python to load in a C
+    host in resources/vskwalk_python.txt (fmus/export_library.py); sorted entries, fixed
     timestamps and permissions."""
     with zipfile.ZipFile(archive) as source:
         entries = [(info.filename, source.read(info)) for info in source.infolist()
                    if not info.filename.startswith("binaries/")]
-    entries.append((f"binaries/linux64/{name}.so", library_path().read_bytes()))
+    entries += [(f"binaries/linux64/{name}.so", loader_path().read_bytes()),
+                (f"binaries/linux64/{LIBRARY_IN_FMU}", library_path().read_bytes()),
+                ("resources/vskwalk_python.txt", python_for_c_hosts().encode())]
     with zipfile.ZipFile(archive, "w", zipfile.ZIP_DEFLATED) as target:
         for filename, data in sorted(entries):
             info = zipfile.ZipInfo(filename, date_time=_ZIP_EPOCH)

@@ -1,12 +1,15 @@
-"""The FMUs' FMI 2.0 export library (fmus/export/vskwalk_fmi2.c), shipped prebuilt.
+"""The FMUs' FMI 2.0 export library and its loader (fmus/export/), shipped prebuilt.
 
-Users need no compiler: the library is committed as ``fmus/export/vskwalk_fmi2.abi3.so``
-(Linux x86-64, CPython's stable ABI, so one binary serves every CPython from 3.11 on),
-with ``vskwalk_fmi2.json`` recording the SHA-256 of the source it was built from, of the
-binary itself, the compiler and the flags. Every build of the FMUs checks both hashes, so a
-changed source without a rebuilt binary, or a damaged binary, is refused by name. After
-changing the source, rebuild with ``python -m fmus.export_library`` (needs a C compiler
-and the Python headers) and commit both files.
+Two binaries go into every FMU: the export library ``vskwalk_fmi2.c`` (binaries/linux64/
+vskwalk_fmi2.so: the FMI functions over the Python slave) and the loader
+``vskwalk_fmi2_loader.c`` (binaries/linux64/<model>.so: what hosts load; it brings
+libpython into a C host and forwards every call). Users need no compiler: both are
+committed (``vskwalk_fmi2.abi3.so``, ``vskwalk_fmi2_loader.so``; Linux x86-64, the export
+library on CPython's stable ABI, so one binary serves every CPython from 3.11 on), with
+``vskwalk_fmi2.json`` recording the SHA-256 of each source and binary, the compiler and the
+flags. Every build of the FMUs checks them, so a changed source without a rebuilt binary, or
+a damaged binary, is refused by name. After changing a source, rebuild with
+``python -m fmus.export_library`` (needs a C compiler and the Python headers) and commit.
 """
 from __future__ import annotations
 
@@ -25,9 +28,17 @@ from typing import Optional
 EXPORT_DIR = Path(__file__).resolve().parent / "export"
 SOURCE = EXPORT_DIR / "vskwalk_fmi2.c"
 LIBRARY = EXPORT_DIR / "vskwalk_fmi2.abi3.so"
+LOADER_SOURCE = EXPORT_DIR / "vskwalk_fmi2_loader.c"
+LOADER = EXPORT_DIR / "vskwalk_fmi2_loader.so"
 RECORD = EXPORT_DIR / "vskwalk_fmi2.json"
+#: the export library's name inside an FMU, where the loader looks for it
+LIBRARY_IN_FMU = "vskwalk_fmi2.so"
 FLAGS = ["-shared", "-fPIC", "-O2", "-std=c11", "-Wall", "-Wextra", "-Werror",
          "-fvisibility=hidden"]
+LIBRARY_FLAGS = ["-Wl,-Bsymbolic"]   # its own calls stay inside it (the loader has the names)
+LOADER_FLAGS = ["-ldl"]
+# (source, binary, extra flags, needs the Python headers)
+BINARIES = ((SOURCE, LIBRARY, LIBRARY_FLAGS, True), (LOADER_SOURCE, LOADER, LOADER_FLAGS, False))
 
 
 class ExportLibraryError(RuntimeError):
@@ -38,43 +49,62 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def library_path() -> Path:
-    """The shipped library, after checking it against its record."""
-    if not LIBRARY.is_file() or not RECORD.is_file():
-        raise ExportLibraryError(f"the FMI export library {LIBRARY} or its record {RECORD.name} "
-                                 f"is missing: rebuild with python -m fmus.export_library")
-    record = json.loads(RECORD.read_text())
-    if record.get("library_sha256") != sha256(LIBRARY):
-        raise ExportLibraryError(f"{LIBRARY.name} does not match the hash in {RECORD.name} "
+def _checked(source: Path, binary: Path, record: dict) -> Path:
+    if not binary.is_file():
+        raise ExportLibraryError(f"{binary} is missing: rebuild with python -m fmus.export_library")
+    entry = record.get(binary.name, {})
+    if entry.get("library_sha256") != sha256(binary):
+        raise ExportLibraryError(f"{binary.name} does not match the hash in {RECORD.name} "
                                  f"(damaged?): rebuild with python -m fmus.export_library")
-    if record.get("source_sha256") != sha256(SOURCE):
-        raise ExportLibraryError(f"{LIBRARY.name} was built from another {SOURCE.name}: rebuild "
+    if entry.get("source_sha256") != sha256(source):
+        raise ExportLibraryError(f"{binary.name} was built from another {source.name}: rebuild "
                                  f"with python -m fmus.export_library")
-    return LIBRARY
+    return binary
 
 
-def compile_library(target: Path, compiler: Optional[str] = None) -> list[str]:
-    """Compile the source into ``target``; the command line used."""
+def _record() -> dict:
+    if not RECORD.is_file():
+        raise ExportLibraryError(f"the record {RECORD} is missing: rebuild with "
+                                 f"python -m fmus.export_library")
+    return json.loads(RECORD.read_text())
+
+
+def library_path() -> Path:
+    """The shipped export library, after checking it against its record."""
+    return _checked(SOURCE, LIBRARY, _record())
+
+
+def loader_path() -> Path:
+    """The shipped loader, after checking it against its record."""
+    return _checked(LOADER_SOURCE, LOADER, _record())
+
+
+def compile_binary(source: Path, target: Path, flags: list[str], python: bool,
+                   compiler: Optional[str] = None) -> list[str]:
+    """Compile ``source`` into ``target``; the command line used."""
     compiler = compiler or os.environ.get("CC") or shutil.which("cc") or "gcc"
-    include = sysconfig.get_paths()["include"]
-    command = [compiler, *FLAGS, f"-I{include}", str(SOURCE), "-o", str(target)]
+    include = [f"-I{sysconfig.get_paths()['include']}"] if python else []
+    command = [compiler, *FLAGS, *include, str(source), "-o", str(target), *flags]
     subprocess.run(command, check=True)
     return command
 
 
 def build(compiler: Optional[str] = None) -> Path:
-    """Rebuild the shipped library and its record from the source."""
+    """Rebuild both shipped binaries and their record from the sources."""
+    record = {}
     with tempfile.TemporaryDirectory() as folder:
-        built = Path(folder) / LIBRARY.name
-        command = compile_library(built, compiler)
-        version = subprocess.run([command[0], "--version"], capture_output=True,
-                                 text=True).stdout.splitlines()[0]
-        os.replace(built, LIBRARY)
+        for source, binary, flags, python in BINARIES:
+            built = Path(folder) / binary.name
+            command = compile_binary(source, built, flags, python, compiler)
+            os.replace(built, binary)
+            record[binary.name] = {"source_sha256": sha256(source),
+                                   "library_sha256": sha256(binary), "flags": FLAGS + flags}
+    version = subprocess.run([command[0], "--version"], capture_output=True,
+                             text=True).stdout.splitlines()[0]
     RECORD.write_text(json.dumps({
-        "source_sha256": sha256(SOURCE), "library_sha256": sha256(LIBRARY),
-        "compiler": version, "flags": FLAGS,
-        "python_headers": sysconfig.get_python_version(), "abi": "abi3 (Py_LIMITED_API 3.11)",
-        "platform": sysconfig.get_platform()}, indent=2) + "\n")
+        **record, "compiler": version, "python_headers": sysconfig.get_python_version(),
+        "abi": "abi3 (Py_LIMITED_API 3.11)", "platform": sysconfig.get_platform()},
+        indent=2) + "\n")
     return LIBRARY
 
 
@@ -83,7 +113,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--check", action="store_true", help="only check it against its record")
     args = parser.parse_args(argv)
     try:
-        print(library_path() if args.check else build())
+        print(*(library_path(), loader_path()) if args.check else (build(), LOADER))
     except (ExportLibraryError, subprocess.CalledProcessError) as error:
         print(f"export library: {error}", file=sys.stderr)
         return 1

@@ -16,10 +16,8 @@ from __future__ import annotations
 
 import io
 import os
-import site
 import subprocess
 import sys
-import sysconfig
 import tempfile
 import zipfile
 from xml.etree import ElementTree
@@ -145,14 +143,6 @@ def run_fmutool(fmu: str, stop_time=None) -> dict:
     return {}
 
 
-def c_host_environment() -> dict:
-    """What a C host needs to load the FMUs: libpython preloaded, site-packages on the path."""
-    libpython = os.path.join(sysconfig.get_config_var("LIBDIR"),
-                             sysconfig.get_config_var("INSTSONAME"))
-    return dict(os.environ, LD_PRELOAD=libpython,
-                PYTHONPATH=os.pathsep.join(site.getsitepackages()))
-
-
 def read_csv(path: str, model: str) -> dict:
     """A C host's CSV result (a header of quoted names, "time" first) as the cells' dict."""
     with open(path) as handle:
@@ -168,8 +158,7 @@ def run_c_host(arguments, fmu: str, model: str) -> tuple[dict, str]:
     with tempfile.TemporaryDirectory() as folder:
         csv = os.path.join(folder, "result.csv")
         command = arguments(csv)
-        done = subprocess.run(command, capture_output=True, text=True,
-                              env=c_host_environment())
+        done = subprocess.run(command, capture_output=True, text=True)   # no preload needed
         text = done.stdout + done.stderr
         if done.returncode != 0:
             raise SystemExit(f"{command[0]}: exit {done.returncode}\n{text[-3000:]}")

@@ -1,12 +1,12 @@
-"""Every FMU in a C host with no Python of its own (tests/fixtures/c_host.c): it starts
-Python, runs, restores a serialised state, unloads and exits 0, with the values of an fmpy
-run in this process (issue 11: pythonfmu's export library crashed every C host at exit,
+"""Every FMU in a C host with no Python of its own (tests/fixtures/c_host.c), run with
+neither LD_PRELOAD nor PYTHONPATH: the FMU's loader brings in the libpython and
+site-packages it was built with, the export library starts Python, runs, restores a
+serialised state, unloads and the host exits 0, with the values of an fmpy run in this
+process (issue 11: pythonfmu's export library needed both and crashed every C host at exit,
 exit code 139, in Py_FinalizeEx)."""
 import os
 import shutil
-import site
 import subprocess
-import sysconfig
 from pathlib import Path
 
 import pytest
@@ -35,13 +35,9 @@ def c_host(tmp_path_factory) -> Path:
     return host
 
 
-def c_host_environment() -> dict:
-    """What the README asks of a C host: libpython preloaded, site-packages on PYTHONPATH."""
-    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
-    environment = dict(os.environ, PYTHONPATH=os.pathsep.join(site.getsitepackages()))
-    if libpython.is_file():
-        environment["LD_PRELOAD"] = str(libpython)
-    return environment
+def bare_environment() -> dict:
+    """This process's environment without the settings a C host used to need."""
+    return {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH")}
 
 
 def fmpy_run(fmu_dir, unzipped, name, outputs) -> list[float]:
@@ -62,7 +58,7 @@ def test_fmu_runs_in_a_c_host_and_the_host_exits_0(c_host, fmu_dir, unzipped, na
     instance.close()
     run = subprocess.run([str(c_host), str(unzipped[name]), name, str(STEPS), repr(STEP),
                           *references], capture_output=True, text=True, timeout=300,
-                         env=c_host_environment())
+                         env=bare_environment())
     assert run.returncode == 0, run.stderr[-2000:]
     lines = run.stdout.split()
     assert lines[:2] == ["state:", "same"]          # serialised state restored bit for bit

@@ -9,11 +9,12 @@ import pytest
 from fmus import export_library as el
 
 
-def test_the_shipped_library_is_built_from_the_committed_source():
+def test_the_shipped_binaries_are_built_from_the_committed_sources():
     record = json.loads(el.RECORD.read_text())
-    assert record["source_sha256"] == el.sha256(el.SOURCE)
-    assert record["library_sha256"] == el.sha256(el.LIBRARY)
-    assert el.library_path() == el.LIBRARY
+    for source, binary, _, _ in el.BINARIES:
+        assert record[binary.name]["source_sha256"] == el.sha256(source)
+        assert record[binary.name]["library_sha256"] == el.sha256(binary)
+    assert el.library_path() == el.LIBRARY and el.loader_path() == el.LOADER
 
 
 def test_a_changed_source_or_a_damaged_library_is_refused_by_name(tmp_path, monkeypatch):
@@ -29,26 +30,31 @@ def test_a_changed_source_or_a_damaged_library_is_refused_by_name(tmp_path, monk
         el.library_path()
 
 
-def _fmi_symbols(library) -> set[str]:
-    listing = subprocess.run(["nm", "-D", "--defined-only", str(library)], capture_output=True,
-                             text=True, check=True).stdout
-    return {line.split()[-1] for line in listing.splitlines() if line.split()[-1].startswith("fmi2")}
+def _symbols(library, undefined=False) -> set[str]:
+    listing = subprocess.run(["nm", "-D", "--undefined-only" if undefined else "--defined-only",
+                              str(library)], capture_output=True, text=True, check=True).stdout
+    return {line.split()[-1].split("@")[0] for line in listing.splitlines()}
 
 
-def test_a_rebuild_from_the_source_exports_the_same_fmi_functions(tmp_path):
+def test_rebuilds_from_the_sources_export_the_same_fmi_functions(tmp_path):
     if shutil.which("cc") is None and shutil.which("gcc") is None or shutil.which("nm") is None:
         pytest.skip("no C compiler or nm here")
-    rebuilt = tmp_path / el.LIBRARY.name
-    el.compile_library(rebuilt)
-    shipped = _fmi_symbols(el.LIBRARY)
-    assert _fmi_symbols(rebuilt) == shipped
-    assert len(shipped) == 34 and "fmi2DoStep" in shipped   # every FMI 2.0 CS function
+    for source, binary, flags, python in el.BINARIES:
+        rebuilt = tmp_path / binary.name
+        el.compile_binary(source, rebuilt, flags, python)
+        shipped = {n for n in _symbols(binary) if n.startswith("fmi2")}
+        assert {n for n in _symbols(rebuilt) if n.startswith("fmi2")} == shipped
+        assert len(shipped) == 34 and "fmi2DoStep" in shipped   # every FMI 2.0 CS function
+    # the loader needs no Python: a C host can load it without libpython
+    assert not any(n.startswith("Py") for n in _symbols(el.LOADER, undefined=True))
 
 
+@pytest.mark.slow
 def test_a_long_run_of_every_call_leaks_no_python_object(fmu_dir, unzipped):
-    """Set, state get/set/serialise/deserialise/free, step, get: 1000 rounds on SslipPlant
-    leave Python's allocated memory where it was (tracemalloc sees every object the library
-    creates; a reference kept per round would add hundreds of bytes a round)."""
+    """Set, state get/set/serialise/deserialise/free, step, get on SslipPlant: after a first
+    1000 rounds (one-off growth of caches and free lists, 6-21 KB seen), 1000 more leave
+    Python's allocated memory where it was (tracemalloc sees every object the library
+    creates; the pending values kept per round added 230 KB per 1000 rounds)."""
     import ctypes
     import gc
     import tracemalloc
@@ -85,17 +91,19 @@ def test_a_long_run_of_every_call_leaks_no_python_object(fmu_dir, unzipped):
     try:
         for k in range(200):
             round_of_calls(k)
-        gc.collect()
         tracemalloc.start()
-        before = tracemalloc.get_traced_memory()[0]
         for k in range(200, 1200):
+            round_of_calls(k)
+        gc.collect()
+        before = tracemalloc.get_traced_memory()[0]
+        for k in range(1200, 2200):
             round_of_calls(k)
         gc.collect()
         grown = tracemalloc.get_traced_memory()[0] - before
         tracemalloc.stop()
     finally:
         plant.close()
-    assert grown < 20_000, f"{grown} bytes more after 1000 rounds"
+    assert grown < 10_000, f"{grown} bytes more after 1000 rounds"
 
 
 def test_reset_returns_the_instance_to_its_defaults(fmu_dir, unzipped):

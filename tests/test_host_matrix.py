@@ -121,8 +121,7 @@ def test_fmu_from_its_defaults_in_a_c_host_agrees_with_fmpy(fmu_dir, fmpy_result
                                                            host, name):
     """fmusim and the FMI Compliance Checker (0 errors, 0 warnings from the checker and the
     FMU): their binaries are not on the package index, so these cells run where $FMUSIM or
-    $FMUCHECK names one (docs/fmus.md, "Host matrix"); the libpython preload and PYTHONPATH
-    are set by the cell."""
+    $FMUCHECK names one (docs/fmus.md, "Host matrix"), with no preload or PYTHONPATH."""
     binary = os.environ.get(host.upper())
     if not binary:
         pytest.skip(f"set {host.upper()} to the {host} binary to run this cell")
