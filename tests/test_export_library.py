@@ -49,61 +49,70 @@ def test_rebuilds_from_the_sources_export_the_same_fmi_functions(tmp_path):
     assert not any(n.startswith("Py") for n in _symbols(el.LOADER, undefined=True))
 
 
+# Rounds of every call on one instance in a fresh interpreter (the test session's own heap
+# makes the count noisy): set, get/step/get/set state/step, serialise, deserialise, free.
+# Prints the growth of Python's allocated memory over a second and a third 1000 rounds.
+LEAK_RUN = r"""
+import ctypes, gc, sys, tracemalloc
+from pathlib import Path
+from fmpy import read_model_description
+from fmpy.fmi2 import FMU2Slave, fmi2FMUstate, fmi2Real, fmi2ValueReference
+fmu_file, folder = sys.argv[1], sys.argv[2]
+md = read_model_description(fmu_file)
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName="leak")
+fmu.instantiate()
+fmu.setupExperiment(startTime=0.0)
+fmu.enterInitializationMode()
+fmu.exitInitializationMode()
+c = fmu.component
+outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+inputs = [v.valueReference for v in md.modelVariables if v.causality == "input" and v.type == "Real"]
+vo, bo = (fmi2ValueReference * len(outputs))(*outputs), (fmi2Real * len(outputs))()
+vi, bi = (fmi2ValueReference * len(inputs))(*inputs), (fmi2Real * len(inputs))()
+fmu.fmi2GetReal(c, vi, len(inputs), bi)
+size = ctypes.c_size_t()
+def round_of_calls(k, h=1e-3):
+    statuses = [fmu.fmi2SetReal(c, vi, len(inputs), bi)]
+    state, copy = fmi2FMUstate(), fmi2FMUstate()
+    statuses += [fmu.fmi2GetFMUstate(c, ctypes.byref(state)), fmu.fmi2DoStep(c, k * h, h, 0),
+                 fmu.fmi2GetReal(c, vo, len(outputs), bo), fmu.fmi2SetFMUstate(c, state),
+                 fmu.fmi2DoStep(c, k * h, h, 0),
+                 fmu.fmi2SerializedFMUstateSize(c, state, ctypes.byref(size))]
+    data = (ctypes.c_char * size.value)()
+    statuses += [fmu.fmi2SerializeFMUstate(c, state, data, size),
+                 fmu.fmi2DeSerializeFMUstate(c, data, size, ctypes.byref(copy)),
+                 fmu.fmi2FreeFMUstate(c, ctypes.byref(copy)),
+                 fmu.fmi2FreeFMUstate(c, ctypes.byref(state))]
+    assert statuses == [0] * len(statuses), statuses
+tracemalloc.start()
+growth, k = [], 0
+for window in range(3):
+    gc.collect()
+    before = tracemalloc.get_traced_memory()[0]
+    for _ in range(1000):
+        round_of_calls(k)
+        k += 1
+    gc.collect()
+    growth.append(tracemalloc.get_traced_memory()[0] - before)
+print(growth[1], growth[2])
+"""
+
+
 @pytest.mark.slow
 def test_a_long_run_of_every_call_leaks_no_python_object(fmu_dir, unzipped):
-    """Set, state get/set/serialise/deserialise/free, step, get on SslipPlant: after a first
-    1000 rounds (one-off growth of caches and free lists, 6-21 KB seen), 1000 more leave
+    """Every call, over and over on SslipPlant, in a fresh interpreter: after a first 1000
+    rounds (one-off growth of caches and free lists), each further 1000 rounds leave
     Python's allocated memory where it was (tracemalloc sees every object the library
-    creates; the pending values kept per round added 230 KB per 1000 rounds)."""
-    import ctypes
-    import gc
-    import tracemalloc
-
-    from fmpy.fmi2 import fmi2FMUstate, fmi2Real, fmi2ValueReference
-
-    from fmu_host import Instance
-    plant = Instance(fmu_dir / "SslipPlant.fmu", unzipped["SslipPlant"], name="leak")
-    plant.initialize()
-    fmu, c = plant.fmu, plant.fmu.component
-    variables = plant.description.modelVariables
-    outputs = [v.valueReference for v in variables if v.causality == "output" and v.type == "Real"]
-    inputs = [v.valueReference for v in variables if v.causality == "input" and v.type == "Real"]
-    vo, bo = (fmi2ValueReference * len(outputs))(*outputs), (fmi2Real * len(outputs))()
-    vi, bi = (fmi2ValueReference * len(inputs))(*inputs), (fmi2Real * len(inputs))()
-    fmu.fmi2GetReal(c, vi, len(inputs), bi)
-    size = ctypes.c_size_t()
-
-    def round_of_calls(k, h=1e-3):
-        assert fmu.fmi2SetReal(c, vi, len(inputs), bi) == 0
-        state, copy = fmi2FMUstate(), fmi2FMUstate()
-        assert fmu.fmi2GetFMUstate(c, ctypes.byref(state)) == 0
-        assert fmu.fmi2DoStep(c, k * h, h, 0) == 0
-        assert fmu.fmi2GetReal(c, vo, len(outputs), bo) == 0
-        assert fmu.fmi2SetFMUstate(c, state) == 0
-        assert fmu.fmi2DoStep(c, k * h, h, 0) == 0
-        assert fmu.fmi2SerializedFMUstateSize(c, state, ctypes.byref(size)) == 0
-        data = (ctypes.c_char * size.value)()
-        assert fmu.fmi2SerializeFMUstate(c, state, data, size) == 0
-        assert fmu.fmi2DeSerializeFMUstate(c, data, size, ctypes.byref(copy)) == 0
-        assert fmu.fmi2FreeFMUstate(c, ctypes.byref(copy)) == 0
-        assert fmu.fmi2FreeFMUstate(c, ctypes.byref(state)) == 0
-
-    try:
-        for k in range(200):
-            round_of_calls(k)
-        tracemalloc.start()
-        for k in range(200, 1200):
-            round_of_calls(k)
-        gc.collect()
-        before = tracemalloc.get_traced_memory()[0]
-        for k in range(1200, 2200):
-            round_of_calls(k)
-        gc.collect()
-        grown = tracemalloc.get_traced_memory()[0] - before
-        tracemalloc.stop()
-    finally:
-        plant.close()
-    assert grown < 10_000, f"{grown} bytes more after 1000 rounds"
+    creates; one object kept per round would add 16 KB or more, the pending values once
+    kept added 200 KB)."""
+    import sys
+    done = subprocess.run([sys.executable, "-c", LEAK_RUN, str(fmu_dir / "SslipPlant.fmu"),
+                           str(unzipped["SslipPlant"])], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    second, third = map(int, done.stdout.split())
+    assert second < 8000 and third < 8000, (second, third)
 
 
 def test_reset_returns_the_instance_to_its_defaults(fmu_dir, unzipped):
