@@ -31,7 +31,7 @@ from pythonfmu import Boolean, DefaultExperiment, Fmi2Slave, Integer, Real, Stri
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
 
 from plant.component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, STRING,
-                             Component)
+                             Component, ComponentError)
 
 # SI base-unit exponents of the units used at FMU boundaries (FMI 2.0 <BaseUnit>).
 # A unit missing here is still declared, only without its <BaseUnit>.
@@ -85,6 +85,7 @@ class UnitReal(Real):
 
 _PYTHONFMU_TYPE = {REAL: UnitReal, INTEGER: Integer, BOOLEAN: Boolean, STRING: String}
 _TYPE_CODES = {REAL: ord("r"), INTEGER: ord("i"), BOOLEAN: ord("b"), STRING: ord("s")}
+_SETTABLE_CODES = {INPUT: 1, PARAMETER: 2, OUTPUT: 0}   # as SETTABLE_* in vskwalk_fmi2.c
 VENDOR_TOOL, HOLDS_OUTPUTS = "vskwalk", "HoldsOutputs"   # read by orchestration/fmi.py
 
 
@@ -145,10 +146,11 @@ class ComponentSlave(Fmi2Slave):
         return cls(instance_name=instance_name, resources=resources, visible=bool(visible))
 
     def _export_layout(self) -> tuple:
-        """(type code per variable, 1 per settable variable, output indices, values)."""
+        """(type code per variable, settable code per variable: 1 input, 2 parameter (until
+        initialised), 0 output; output indices, values)."""
         variables = self.component_class.variables
         return (bytes(_TYPE_CODES[v.type] for v in variables),
-                bytes(v.causality != OUTPUT for v in variables),
+                bytes(_SETTABLE_CODES[v.causality] for v in variables),
                 self.component_class.output_indices, tuple(self.component.values))
 
     def _apply(self, pending) -> None:
@@ -192,10 +194,21 @@ class ComponentSlave(Fmi2Slave):
         return tuple(self.component.values)
 
     def _export_set(self, pending, index: int, value) -> None:
-        """A value the library did not accept (an output): the component's refusal."""
+        """A value the library did not take (an output, a parameter once initialised): the
+        refusal, naming the variable."""
         self._apply(pending)
+        self._refuse_fixed([index])
         variable = self.component_class.variables[index]
         self.component.set([index], [value], variable.type)
+
+    def _refuse_fixed(self, indices) -> None:
+        if not self.component.initialized:
+            return
+        for i in indices:
+            variable = self.component_class.variables[i]
+            if variable.causality == PARAMETER:
+                raise ComponentError(f"{self.component_class.model_name}: parameter "
+                                     f"{variable.name} is fixed after initialisation")
 
     def _export_get_strings(self, pending, indices: tuple) -> tuple:
         self._apply(pending)
@@ -203,6 +216,7 @@ class ComponentSlave(Fmi2Slave):
 
     def _export_set_strings(self, pending, indices: tuple, texts: tuple) -> None:
         self._apply(pending)
+        self._refuse_fixed(indices)
         self.component.set(indices, texts, STRING)
 
     @staticmethod

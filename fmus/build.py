@@ -11,7 +11,7 @@ under a package name unique to it (``KneeActuator`` → ``kneeactuator_vsk``)::
     resources/pythonfmu/...               added by pythonfmu
     binaries/linux64/KneeActuator.so      the loader of the project's export library
     binaries/linux64/vskwalk_fmi2.so      the export library (fmus/export/)
-    resources/vskwalk_python.txt          the libpython and site-packages a C host loads
+    resources/vskwalk_python.txt          the libpython, home and site-packages a C host loads
 
 Imports are rewritten textually: ``from plant.x import``, ``import plant.x as y`` and
 ``from fmus.base import`` become imports from the unique package. Only numpy and scipy
@@ -236,10 +236,11 @@ def _isolated_imports(script_module: str, package: str):
 
 def python_for_c_hosts() -> str:
     """``resources/vskwalk_python.txt``, read by the loader in a C host: the shared libpython
-    of this Python (empty if it has none), then its site-packages folders, one per line."""
+    of this Python (empty if it has none), its home (``sys.base_prefix``, for PYTHONHOME),
+    then its site-packages folders, one per line."""
     libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
     libpython = os.path.join(libdir, soname) if libdir and soname and ".so" in soname else ""
-    return "\n".join([libpython if os.path.isfile(libpython) else "",
+    return "\n".join([libpython if os.path.isfile(libpython) else "", sys.base_prefix,
                       *site.getsitepackages()]) + "\n"
 
 

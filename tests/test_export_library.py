@@ -150,3 +150,22 @@ def test_strings_pass_through_the_library(fmu_dir, unzipped):
         assert plant.get_string("state0") == "[1, 2]"
     finally:
         plant.close()
+
+
+def test_a_parameter_is_fixed_after_initialisation(fmu_dir, unzipped):
+    """FMI 2.0: a fixed parameter may be set until fmi2ExitInitializationMode; after it the
+    set is refused with fmi2Error naming the parameter, and the model keeps its value."""
+    from fmpy.fmi1 import FMICallException
+
+    from fmu_host import Instance
+    plant = Instance(fmu_dir / "SslipPlant.fmu", unzipped["SslipPlant"], name="fixed")
+    try:
+        plant.initialize(vx0=0.9)
+        with pytest.raises(FMICallException) as failure:
+            plant.set(vx0=1.2)
+        assert failure.value.status == 3
+        assert plant.get_reals(["vx0"]) == [0.9]
+        plant.set(zeta_left=180.0)                 # inputs still can be set
+    finally:
+        plant.close()
+    assert "parameter vx0 is fixed after initialisation" in plant.log

@@ -21,6 +21,9 @@
 #define Py_LIMITED_API 0x030B0000   /* the stable ABI of CPython >= 3.11: one binary for all */
 #include <Python.h>
 
+#include <ctype.h>
+#include <limits.h>
+#include <pthread.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -63,6 +66,7 @@ typedef struct {
 
 /* ---- one instance ---------------------------------------------------------------------- */
 enum { TYPE_REAL = 'r', TYPE_INTEGER = 'i', TYPE_BOOLEAN = 'b', TYPE_STRING = 's' };
+enum { SETTABLE_NOT = 0, SETTABLE_INPUT = 1, SETTABLE_PARAMETER = 2 };
 
 typedef struct {
     char *name;
@@ -77,7 +81,7 @@ typedef struct {
              *m_deserialize;
     Py_ssize_t n;               /* number of variables; value reference = index */
     char *types;                /* TYPE_* per variable */
-    char *settable;             /* 1 where fmi2Set* may write */
+    char *settable;             /* SETTABLE_* per variable */
     Py_ssize_t n_outputs;
     Py_ssize_t *outputs;        /* indices of the outputs, in the order _export_* return them */
     double *reals;              /* the value of every Real variable (others unused) */
@@ -87,6 +91,7 @@ typedef struct {
     Py_ssize_t *pending;        /* variables set here and not yet handed to Python */
     char *is_pending;
     int terminated;             /* the model stopped (fmi2Terminated) */
+    int initialized;            /* after fmi2ExitInitializationMode: parameters are fixed */
     double time;                /* end of the last successful step */
     PyObject *strings;          /* keeps the last fmi2GetString results alive */
 } Instance;
@@ -196,6 +201,11 @@ static int store_value(Instance *ins, Py_ssize_t i, PyObject *value)
         long x = PyLong_AsLong(value);
         if (x == -1 && PyErr_Occurred())
             return -1;
+        if (x < INT_MIN || x > INT_MAX) {
+            PyErr_Format(PyExc_OverflowError, "Integer value %ld outside the 32 bits of "
+                         "fmi2Integer", x);
+            return -1;
+        }
         ins->ints[i] = (int)x;
         return 0;
     }
@@ -264,14 +274,25 @@ static PyObject *take_pending(Instance *ins)
     }
     for (Py_ssize_t k = 0; k < ins->n_pending; k++) {
         Py_ssize_t i = ins->pending[k];
-        PyTuple_SetItem(indices, k, PyLong_FromSsize_t(i));
-        PyTuple_SetItem(values, k, python_value(ins, i));
-        ins->is_pending[i] = 0;
+        PyObject *index = PyLong_FromSsize_t(i), *value = python_value(ins, i);
+        if (index == NULL || value == NULL) {
+            Py_XDECREF(index);
+            Py_XDECREF(value);
+            Py_DECREF(indices);
+            Py_DECREF(values);
+            return NULL;      /* the values stay pending */
+        }
+        PyTuple_SetItem(indices, k, index);
+        PyTuple_SetItem(values, k, value);
     }
-    ins->n_pending = 0;
     PyObject *pending = PyTuple_Pack(2, indices, values);
     Py_DECREF(indices);
     Py_DECREF(values);
+    if (pending != NULL) {
+        for (Py_ssize_t k = 0; k < ins->n_pending; k++)
+            ins->is_pending[ins->pending[k]] = 0;
+        ins->n_pending = 0;
+    }
     return pending;
 }
 
@@ -303,21 +324,28 @@ static int refresh_outputs(Instance *ins)
 }
 
 /* ---- the interpreter --------------------------------------------------------------------- */
-static int ensure_python(void)
+static void start_python(void)
 {
     if (Py_IsInitialized())
-        return 0;
+        return;
     /* a C host: initialise once, release the GIL, never finalise (see the header) */
     Py_InitializeEx(0);
     if (!Py_IsInitialized())
-        return -1;
+        return;
     PyObject *argv = Py_BuildValue("[s]", "vskwalk-fmu");
     if (argv != NULL) {
         PySys_SetObject("argv", argv);
         Py_DECREF(argv);
     }
+    PyErr_Clear();
     PyEval_SaveThread();
-    return 0;
+}
+
+static int ensure_python(void)
+{
+    static pthread_once_t once = PTHREAD_ONCE_INIT;   /* two instances on two threads */
+    pthread_once(&once, start_python);
+    return Py_IsInitialized() ? 0 : -1;
 }
 
 /* "file:///a%20b/resources" -> "/a b/resources" (RFC 8089; also "file:/..." and
@@ -335,15 +363,11 @@ static char *path_from_uri(const char *uri)
     if (path == NULL)
         return NULL;
     for (; *p; p++) {
-        if (p[0] == '%' && p[1] && p[2]) {
+        if (p[0] == '%' && isxdigit((unsigned char)p[1]) && isxdigit((unsigned char)p[2])) {
             char hex[3] = {p[1], p[2], 0};
-            char *end;
-            long c = strtol(hex, &end, 16);
-            if (*end == 0) {
-                *q++ = (char)c;
-                p += 2;
-                continue;
-            }
+            *q++ = (char)strtol(hex, NULL, 16);
+            p += 2;
+            continue;
         }
         *q++ = *p;
     }
@@ -377,9 +401,11 @@ static PyObject *find_slave_class(Instance *ins, const char *resources)
         return NULL;
     }
     int present = PySequence_Contains(sys_path, folder);
-    if (present == 0)
-        PyList_Insert(sys_path, 0, folder);
+    if (present == 0 && PyList_Insert(sys_path, 0, folder) < 0)
+        present = -1;
     Py_DECREF(folder);
+    if (present < 0)
+        return NULL;
 
     PyObject *module = PyImport_ImportModule(module_name);
     if (module == NULL)
@@ -388,6 +414,10 @@ static PyObject *find_slave_class(Instance *ins, const char *resources)
     Py_ssize_t pos = 0;
     PyObject *dict = PyModule_GetDict(module);
     PyObject *module_str = PyUnicode_FromString(module_name);
+    if (module_str == NULL) {
+        Py_DECREF(module);
+        return NULL;
+    }
     while (found == NULL && PyDict_Next(dict, &pos, &key, &value)) {
         if (!PyType_Check(value) || !PyObject_HasAttrString(value, "_export_new"))
             continue;
@@ -457,7 +487,7 @@ static int read_layout(Instance *ins)
 
 static PyObject *bind(Instance *ins, const char *name)
 {
-    return PyObject_GetAttrString(ins->slave, name);
+    return PyErr_Occurred() ? NULL : PyObject_GetAttrString(ins->slave, name);
 }
 
 static void free_instance(Instance *ins)
@@ -610,6 +640,11 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefi
     ins->time = startTime;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *t = PyFloat_FromDouble(startTime);
+    if (t == NULL) {
+        fmi2Status status = python_failure(ins, "fmi2SetupExperiment");
+        PyGILState_Release(gil);
+        return status;
+    }
     PyGILState_Release(gil);
     return simple_call(ins, ins->m_setup, t, NULL, "fmi2SetupExperiment");
 }
@@ -626,8 +661,12 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *values = call_slave(ins, ins->m_exit, NULL, NULL);
     fmi2Status status = fmi2OK;
-    if (values == NULL || store_all(ins, values) < 0)
+    if (values == NULL || store_all(ins, values) < 0) {
         status = python_failure(ins, "fmi2ExitInitializationMode");
+        ins->outputs_fresh = 0;
+    } else {
+        ins->initialized = 1;
+    }
     Py_XDECREF(values);
     PyGILState_Release(gil);
     return status;
@@ -652,6 +691,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
         status = python_failure(ins, "fmi2Reset");
     ins->outputs_fresh = 0;
     ins->terminated = 0;
+    ins->initialized = 0;
     ins->time = 0.0;
     Py_XDECREF(values);
     PyGILState_Release(gil);
@@ -741,7 +781,7 @@ EXPORT fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[],
     return get_ints((Instance *)c, vr, nvr, value, TYPE_BOOLEAN, "fmi2GetBoolean");
 }
 
-/* A set that the slave refuses (an output, a parameter after initialisation...) goes to
+/* A set the library does not take (an output, a parameter after initialisation) goes to
  * Python at once, so that the refusal and its message are the slave's. */
 static fmi2Status refused_set(Instance *ins, fmi2ValueReference vr, PyObject *value,
                               const char *function)
@@ -755,6 +795,13 @@ static fmi2Status refused_set(Instance *ins, fmi2ValueReference vr, PyObject *va
     Py_XDECREF(value);
     PyGILState_Release(gil);
     return status;
+}
+
+/* An input, or a parameter before fmi2ExitInitializationMode (fixed after it). */
+static int may_set(Instance *ins, fmi2ValueReference vr)
+{
+    return ins->settable[vr] == SETTABLE_INPUT
+           || (ins->settable[vr] == SETTABLE_PARAMETER && !ins->initialized);
 }
 
 static void mark_pending(Instance *ins, Py_ssize_t i)
@@ -774,7 +821,7 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     if (status != fmi2OK)
         return status;
     for (size_t k = 0; k < nvr; k++) {
-        if (!ins->settable[vr[k]]) {
+        if (!may_set(ins, vr[k])) {
             PyGILState_STATE gil = PyGILState_Ensure();
             PyObject *v = PyFloat_FromDouble(value[k]);
             PyGILState_Release(gil);
@@ -795,7 +842,7 @@ static fmi2Status set_ints(Instance *ins, const fmi2ValueReference vr[], size_t 
     if (status != fmi2OK)
         return status;
     for (size_t k = 0; k < nvr; k++) {
-        if (!ins->settable[vr[k]]) {
+        if (!may_set(ins, vr[k])) {
             PyGILState_STATE gil = PyGILState_Ensure();
             PyObject *v = type == TYPE_BOOLEAN ? PyBool_FromLong(value[k])
                                                : PyLong_FromLong(value[k]);
@@ -827,8 +874,14 @@ static PyObject *reference_tuple(const fmi2ValueReference vr[], size_t nvr)
     PyObject *indices = PyTuple_New((Py_ssize_t)nvr);
     if (indices == NULL)
         return NULL;
-    for (size_t k = 0; k < nvr; k++)
-        PyTuple_SetItem(indices, k, PyLong_FromUnsignedLong(vr[k]));
+    for (size_t k = 0; k < nvr; k++) {
+        PyObject *index = PyLong_FromUnsignedLong(vr[k]);
+        if (index == NULL) {
+            Py_DECREF(indices);
+            return NULL;
+        }
+        PyTuple_SetItem(indices, k, index);
+    }
     return indices;
 }
 
@@ -923,7 +976,10 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
         ins->outputs_fresh = 0;
     } else {
         ins->time = currentCommunicationPoint + communicationStepSize;
-        if (!PyObject_IsTrue(PyTuple_GetItem(result, 0))) {
+        int running = PyObject_IsTrue(PyTuple_GetItem(result, 0));
+        if (running < 0) {
+            status = python_failure(ins, "fmi2DoStep");
+        } else if (!running) {
             ins->terminated = 1;
             status = fmi2Discard;
         }
@@ -998,7 +1054,11 @@ static void free_state(State *state)
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Instance *ins = (Instance *)c;
-    State *state = FMUstate ? (State *)*FMUstate : NULL;
+    if (FMUstate == NULL) {
+        log_format(ins, fmi2Error, "fmi2GetFMUstate: no place for the state (NULL)");
+        return fmi2Error;
+    }
+    State *state = (State *)*FMUstate;
     if (state == NULL) {
         state = calloc(1, sizeof(State));
         if (state != NULL) {
@@ -1016,7 +1076,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     fmi2Status status = fmi2OK;
     if (snapshot == NULL) {
         status = python_failure(ins, "fmi2GetFMUstate");
-        if (FMUstate == NULL || *FMUstate == NULL)
+        if (*FMUstate == NULL)
             free_state(state);
     } else {
         replace_reference(&state->state, snapshot);
@@ -1066,9 +1126,11 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     if (FMUstate == NULL || *FMUstate == NULL)
         return fmi2OK;
     State *state = (State *)*FMUstate;
-    PyGILState_STATE gil = PyGILState_Ensure();
-    Py_CLEAR(state->state);
-    PyGILState_Release(gil);
+    if (Py_IsInitialized()) {
+        PyGILState_STATE gil = PyGILState_Ensure();
+        Py_CLEAR(state->state);
+        PyGILState_Release(gil);
+    }
     free_state(state);
     *FMUstate = NULL;
     return fmi2OK;
@@ -1156,6 +1218,10 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
 {
     Instance *ins = (Instance *)c;
     int64_t n = -1;
+    if (FMUstate == NULL) {
+        log_format(ins, fmi2Error, "fmi2DeSerializeFMUstate: no place for the state (NULL)");
+        return fmi2Error;
+    }
     if (serializedState == NULL || size < header_size(ins)
         || (memcpy(&n, serializedState, sizeof n), n != ins->n)) {
         log_format(ins, fmi2Error, "fmi2DeSerializeFMUstate: not a state of this FMU");
@@ -1192,12 +1258,16 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
     if (state->state == NULL) {
         status = python_failure(ins, "fmi2DeSerializeFMUstate");
         free_state(state);
+    } else if (*FMUstate != NULL) {      /* a state given: overwritten in place */
+        State *old = (State *)*FMUstate;
+        replace_reference(&old->state, state->state);
+        memcpy(old->reals, state->reals, ins->n * sizeof(double));
+        memcpy(old->ints, state->ints, ins->n * sizeof(int));
+        old->outputs_fresh = state->outputs_fresh;
+        old->terminated = state->terminated;
+        old->time = state->time;
+        free_state(state);
     } else {
-        if (FMUstate != NULL && *FMUstate != NULL) {
-            State *old = (State *)*FMUstate;
-            Py_CLEAR(old->state);
-            free_state(old);
-        }
         *FMUstate = state;
     }
     PyGILState_Release(gil);

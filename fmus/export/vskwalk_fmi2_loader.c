@@ -5,14 +5,19 @@
  * The export library calls the Python C API, so it can only be loaded into a process that
  * has libpython. A Python host has it; in a C host, at the first fmi2Instantiate, this
  * loader reads <resources>/vskwalk_python.txt (written by fmus/build.py: the libpython the
- * FMUs were built with, then the site-packages folders of that Python, one per line), puts
- * the folders on PYTHONPATH when it is unset, and loads libpython with its symbols global.
+ * FMUs were built with, its home (sys.base_prefix), then the site-packages folders of that
+ * Python, one per line), sets PYTHONHOME and PYTHONPATH where the host set none (else the
+ * embedded Python would take the standard library of whichever python3 is on PATH), and
+ * loads libpython with its symbols global.
  * It then loads the export library and forwards every FMI call to it. The loader itself
  * uses no Python symbol, only the C library (dlopen, dladdr). The export library is linked
  * with -Bsymbolic, so its calls never land in the loader's functions of the same names.
  */
 #define _GNU_SOURCE
+#include <ctype.h>
 #include <dlfcn.h>
+#include <limits.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -32,6 +37,22 @@ typedef struct {
 enum { fmi2Error = 3 };
 
 static void *library;
+static pthread_mutex_t loading = PTHREAD_MUTEX_INITIALIZER;
+static char own_folder[PATH_MAX];   /* absolute: the host may change directory later */
+
+__attribute__((constructor)) static void find_own_folder(void)
+{
+    Dl_info self;
+    char resolved[PATH_MAX];
+    if (dladdr((void *)find_own_folder, &self) != 0 && self.dli_fname != NULL
+        && realpath(self.dli_fname, resolved) != NULL) {
+        char *slash = strrchr(resolved, '/');
+        if (slash != NULL) {
+            *slash = 0;
+            snprintf(own_folder, sizeof own_folder, "%s", resolved);
+        }
+    }
+}
 
 /* "file:///a%20b/resources" -> "/a b/resources" (as in vskwalk_fmi2.c); caller frees. */
 static char *path_from_uri(const char *uri)
@@ -47,14 +68,11 @@ static char *path_from_uri(const char *uri)
     if (path == NULL)
         return NULL;
     for (; *p; p++) {
-        if (p[0] == '%' && p[1] && p[2]) {
-            char hex[3] = {p[1], p[2], 0}, *end;
-            long c = strtol(hex, &end, 16);
-            if (*end == 0) {
-                *q++ = (char)c;
-                p += 2;
-                continue;
-            }
+        if (p[0] == '%' && isxdigit((unsigned char)p[1]) && isxdigit((unsigned char)p[2])) {
+            char hex[3] = {p[1], p[2], 0};
+            *q++ = (char)strtol(hex, NULL, 16);
+            p += 2;
+            continue;
         }
         *q++ = *p;
     }
@@ -63,8 +81,8 @@ static char *path_from_uri(const char *uri)
 }
 
 /* Load libpython (when the process has none) and the export library; NULL and a message
- * in `error` on failure. */
-static void *load(const char *resource_uri, char *error, size_t size)
+ * in `error` on failure. Called with `loading` held. */
+static void *load_locked(const char *resource_uri, char *error, size_t size)
 {
     if (library != NULL)
         return library;
@@ -79,9 +97,11 @@ static void *load(const char *resource_uri, char *error, size_t size)
                      "libpython, docs/fmus.md)", file);
             return NULL;
         }
-        char libpython[4096] = "";
+        char libpython[4096] = "", home[4096] = "";
         if (fgets(libpython, sizeof libpython, f) != NULL)
             libpython[strcspn(libpython, "\r\n")] = 0;
+        if (fgets(home, sizeof home, f) != NULL)
+            home[strcspn(home, "\r\n")] = 0;
         while (fgets(line, sizeof line, f) != NULL) {
             line[strcspn(line, "\r\n")] = 0;
             if (line[0] == 0)
@@ -96,27 +116,34 @@ static void *load(const char *resource_uri, char *error, size_t size)
                      "with has no shared libpython to load (%s): preload one", file);
             return NULL;
         }
+        if (home[0])
+            setenv("PYTHONHOME", home, 0);            /* the host's own settings win */
         if (pythonpath[0])
-            setenv("PYTHONPATH", pythonpath, 0);      /* the host's own setting wins */
+            setenv("PYTHONPATH", pythonpath, 0);
         if (dlopen(libpython, RTLD_NOW | RTLD_GLOBAL) == NULL) {
             snprintf(error, size, "cannot load %s: %s", libpython, dlerror());
             return NULL;
         }
     }
-    Dl_info self;
-    if (dladdr((void *)load, &self) == 0 || self.dli_fname == NULL) {
+    if (own_folder[0] == 0) {
         snprintf(error, size, "cannot find the FMU's binaries folder");
         return NULL;
     }
-    char path[4096];
-    snprintf(path, sizeof path, "%s", self.dli_fname);
-    char *slash = strrchr(path, '/');
-    snprintf(slash ? slash + 1 : path, sizeof path - (size_t)(slash ? slash + 1 - path : 0),
-             "vskwalk_fmi2.so");
-    library = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (library == NULL)
+    char path[PATH_MAX + 32];
+    snprintf(path, sizeof path, "%s/vskwalk_fmi2.so", own_folder);
+    void *loaded = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (loaded == NULL)
         snprintf(error, size, "cannot load the export library %s: %s", path, dlerror());
+    library = loaded;
     return library;
+}
+
+static void *load(const char *resource_uri, char *error, size_t size)
+{
+    pthread_mutex_lock(&loading);
+    void *loaded = load_locked(resource_uri, error, size);
+    pthread_mutex_unlock(&loading);
+    return loaded;
 }
 
 static void *function(const char *name)
@@ -143,8 +170,12 @@ EXPORT fmi2Component fmi2Instantiate(const char *instanceName, int fmuType, cons
                                  const fmi2CallbackFunctions *, int, int) =
         (fmi2Component (*)(const char *, int, const char *, const char *,
                            const fmi2CallbackFunctions *, int, int))function("fmi2Instantiate");
-    if (instantiate == NULL)
+    if (instantiate == NULL) {
+        if (functions != NULL && functions->logger != NULL)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
+                              "logStatusError", "%s", "the export library has no fmi2Instantiate");
         return NULL;
+    }
     return instantiate(instanceName, fmuType, guid, resourceLocation, functions, visible,
                        loggingOn);
 }
