@@ -49,6 +49,14 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def source_sha256(source: Path) -> str:
+    """SHA-256 of a C source with the headers beside it, which both sources include."""
+    digest = hashlib.sha256(source.read_bytes())
+    for header in sorted(EXPORT_DIR.glob("*.h")):
+        digest.update(header.name.encode() + b"\0" + header.read_bytes())
+    return digest.hexdigest()
+
+
 def _checked(source: Path, binary: Path, record: dict) -> Path:
     if not binary.is_file():
         raise ExportLibraryError(f"{binary} is missing: rebuild with python -m fmus.export_library")
@@ -56,7 +64,7 @@ def _checked(source: Path, binary: Path, record: dict) -> Path:
     if entry.get("library_sha256") != sha256(binary):
         raise ExportLibraryError(f"{binary.name} does not match the hash in {RECORD.name} "
                                  f"(damaged?): rebuild with python -m fmus.export_library")
-    if entry.get("source_sha256") != sha256(source):
+    if entry.get("source_sha256") != source_sha256(source):
         raise ExportLibraryError(f"{binary.name} was built from another {source.name}: rebuild "
                                  f"with python -m fmus.export_library")
     return binary
@@ -97,7 +105,7 @@ def build(compiler: Optional[str] = None) -> Path:
             built = Path(folder) / binary.name
             command = compile_binary(source, built, flags, python, compiler)
             os.replace(built, binary)
-            record[binary.name] = {"source_sha256": sha256(source),
+            record[binary.name] = {"source_sha256": source_sha256(source),
                                    "library_sha256": sha256(binary), "flags": FLAGS + flags}
     version = subprocess.run([command[0], "--version"], capture_output=True,
                              text=True).stdout.splitlines()[0]

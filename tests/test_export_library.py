@@ -12,7 +12,7 @@ from fmus import export_library as el
 def test_the_shipped_binaries_are_built_from_the_committed_sources():
     record = json.loads(el.RECORD.read_text())
     for source, binary, _, _ in el.BINARIES:
-        assert record[binary.name]["source_sha256"] == el.sha256(source)
+        assert record[binary.name]["source_sha256"] == el.source_sha256(source)
         assert record[binary.name]["library_sha256"] == el.sha256(binary)
     assert el.library_path() == el.LIBRARY and el.loader_path() == el.LOADER
 

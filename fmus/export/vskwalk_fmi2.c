@@ -30,6 +30,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "vskwalk_fmi2_uri.h"
+
 /* ---- FMI 2.0 types (fmi2TypesPlatform.h, fmi2FunctionTypes.h) ------------------------- */
 typedef void *fmi2Component;
 typedef void *fmi2ComponentEnvironment;
@@ -346,36 +348,6 @@ static int ensure_python(void)
     static pthread_once_t once = PTHREAD_ONCE_INIT;   /* two instances on two threads */
     pthread_once(&once, start_python);
     return Py_IsInitialized() ? 0 : -1;
-}
-
-/* "file:///a%20b/resources" -> "/a b/resources" (RFC 8089; also "file:/..." and
- * "file://localhost/..."); a plain path is returned as it is. Caller frees. */
-static char *path_from_uri(const char *uri)
-{
-    const char *p = uri;
-    if (strncmp(p, "file://localhost/", 17) == 0)
-        p += 16;
-    else if (strncmp(p, "file:///", 8) == 0)
-        p += 7;
-    else if (strncmp(p, "file:/", 6) == 0)
-        p += 5;
-    char *path = malloc(strlen(p) + 1), *q = path;
-    if (path == NULL)
-        return NULL;
-    for (; *p; p++) {
-        if (p[0] == '%' && isxdigit((unsigned char)p[1]) && isxdigit((unsigned char)p[2])) {
-            char hex[3] = {p[1], p[2], 0};
-            *q++ = (char)strtol(hex, NULL, 16);
-            p += 2;
-            continue;
-        }
-        *q++ = *p;
-    }
-    *q = 0;
-    size_t len = strlen(path);
-    while (len > 1 && path[len - 1] == '/')
-        path[--len] = 0;
-    return path;
 }
 
 /* The slave class of the script named in resources/slavemodule.txt (GIL held). */
@@ -995,50 +967,48 @@ EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
     return fmi2Error;
 }
 
+static fmi2Status status_not_available(fmi2Component c, const char *function,
+                                       fmi2StatusKind s)
+{
+    log_format((Instance *)c, fmi2Discard, "%s: status kind %d is not available", function, s);
+    return fmi2Discard;
+}
+
 EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
     (void)value;
-    log_format((Instance *)c, fmi2Discard, "fmi2GetStatus: status kind %d is not available", s);
-    return fmi2Discard;
+    return status_not_available(c, "fmi2GetStatus", s);
 }
 
 EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
-    Instance *ins = (Instance *)c;
-    if (s == fmi2LastSuccessfulTime) {
-        *value = ins->time;
-        return fmi2OK;
-    }
-    log_format(ins, fmi2Discard, "fmi2GetRealStatus: status kind %d is not available", s);
-    return fmi2Discard;
+    if (s != fmi2LastSuccessfulTime)
+        return status_not_available(c, "fmi2GetRealStatus", s);
+    *value = ((Instance *)c)->time;
+    return fmi2OK;
 }
 
 EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s,
                                        fmi2Integer *value)
 {
     (void)value;
-    log_format((Instance *)c, fmi2Discard, "fmi2GetIntegerStatus: status kind %d is not available", s);
-    return fmi2Discard;
+    return status_not_available(c, "fmi2GetIntegerStatus", s);
 }
 
 EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s,
                                        fmi2Boolean *value)
 {
-    Instance *ins = (Instance *)c;
-    if (s == fmi2Terminated) {
-        *value = ins->terminated ? fmi2True : fmi2False;
-        return fmi2OK;
-    }
-    log_format(ins, fmi2Discard, "fmi2GetBooleanStatus: status kind %d is not available", s);
-    return fmi2Discard;
+    if (s != fmi2Terminated)
+        return status_not_available(c, "fmi2GetBooleanStatus", s);
+    *value = ((Instance *)c)->terminated ? fmi2True : fmi2False;
+    return fmi2OK;
 }
 
 EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s,
                                       fmi2String *value)
 {
     (void)value;
-    log_format((Instance *)c, fmi2Discard, "fmi2GetStringStatus: status kind %d is not available", s);
-    return fmi2Discard;
+    return status_not_available(c, "fmi2GetStringStatus", s);
 }
 
 /* ---- FMU state --------------------------------------------------------------------------- */

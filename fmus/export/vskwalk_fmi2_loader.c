@@ -22,6 +22,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "vskwalk_fmi2_uri.h"
+
 #define EXPORT __attribute__((visibility("default")))
 
 typedef void *fmi2Component;
@@ -52,32 +54,6 @@ __attribute__((constructor)) static void find_own_folder(void)
             snprintf(own_folder, sizeof own_folder, "%s", resolved);
         }
     }
-}
-
-/* "file:///a%20b/resources" -> "/a b/resources" (as in vskwalk_fmi2.c); caller frees. */
-static char *path_from_uri(const char *uri)
-{
-    const char *p = uri;
-    if (strncmp(p, "file://localhost/", 17) == 0)
-        p += 16;
-    else if (strncmp(p, "file:///", 8) == 0)
-        p += 7;
-    else if (strncmp(p, "file:/", 6) == 0)
-        p += 5;
-    char *path = malloc(strlen(p) + 1), *q = path;
-    if (path == NULL)
-        return NULL;
-    for (; *p; p++) {
-        if (p[0] == '%' && isxdigit((unsigned char)p[1]) && isxdigit((unsigned char)p[2])) {
-            char hex[3] = {p[1], p[2], 0};
-            *q++ = (char)strtol(hex, NULL, 16);
-            p += 2;
-            continue;
-        }
-        *q++ = *p;
-    }
-    *q = 0;
-    return path;
 }
 
 /* Load libpython (when the process has none) and the export library; NULL and a message
