@@ -26,6 +26,7 @@ import contextlib
 import copy
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -33,10 +34,10 @@ import _common  # noqa: F401  (puts the project on sys.path)
 
 from controller import biped_controller  # noqa: E402
 from controller.biped_controller import (INPUT_NAMES, BipedController,  # noqa: E402
-                                         alpha_rate, retraction)
+                                         BipedControlParams)
 from controller.biped_reference import (IMPACT_WIDTHS, IMPACT_WINDOW,  # noqa: E402
                                        REFERENCE_HARMONICS, fit_step_reference)
-from controller.min_jerk import min_jerk  # noqa: E402
+from controller.plain_state import PlainState  # noqa: E402
 from controller.gait_controller import (GaitSchedule, StiffnessController,  # noqa: E402
                                         eps_indicator)
 from controller.references import (FAST_GAIT, SLOW_GAIT, FourierReference,  # noqa: E402
@@ -49,7 +50,13 @@ from orchestration.biped_analysis import extract_step  # noqa: E402
 from orchestration import gait_switch as gs  # noqa: E402
 from plant._jit import COMPILED  # noqa: E402
 from plant.biped_start import PASSIVE_START  # noqa: E402
-from plant.codes import LEFT, PHASE_DS, PHASE_SS, RIGHT  # noqa: E402
+from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT  # noqa: E402
+
+# the baseline calls the plain Python functions, as it did before they were kernels
+alpha_rate, retraction, rho_of_alpha, min_jerk = (
+    getattr(function, "py_func", function) for function in (
+        biped_controller.alpha_rate, biped_controller.retraction, biped_controller.rho_of_alpha,
+        biped_controller.min_jerk))
 from plant.params import PAPER_SSLIP, check_positive  # noqa: E402
 
 PARAMS = PAPER_SSLIP   # the paper's S-SLIP
@@ -233,6 +240,105 @@ def previous_biped_update(self, v):
         self.steps)
 
 
+@dataclass
+class PreviousBipedController(PlainState):
+    """BipedController before the sample kernel (kept only here): the phase logic in Python
+    on attributes; ``update`` is :func:`previous_biped_update`."""
+
+    params: BipedControlParams = BipedControlParams()
+    reference: FourierReference | None = None
+    phase: int = 0            # 0: not yet initialised
+    stance: int = LEFT        # SS stance / DS trailing / flight: leg last in contact
+    leading: int = -1
+    alpha_lo: float = math.nan
+    theta_lo: float = math.nan   # swing-minus-stance hip angle at swing lift-off
+    c_last: float = math.nan
+    s_footfall: float = math.nan   # phase s at the last footfall (nan: none seen yet)
+    steps: int = 0
+
+    def __post_init__(self):
+        self._law = self.params.law()
+
+    # --- initialisation ---------------------------------------------------------------
+    def start_single_support(self, stance: int, alpha_lo: float, theta_lo: float,
+                             c_stance: float):
+        """Start in SS on ``stance`` as if the other leg had lifted off at α_lo with the
+        swing-minus-stance hip angle θ_lo (for starts mid-swing, e.g. at VLO)."""
+        for name, value in (("alpha_lo", alpha_lo), ("theta_lo", theta_lo),
+                            ("c_stance", c_stance)):
+            biped_controller.START_RANGES[name].check(name, value)
+        self.phase, self.stance, self.leading = PHASE_SS, stance, -1
+        self.alpha_lo, self.theta_lo, self.c_last = alpha_lo, theta_lo, c_stance
+        self.s_footfall = math.nan
+
+    def _initialise(self, hip_angle, alpha, feet_x, contact):
+        self.s_footfall = math.nan
+        cl, cr = contact
+        if cl and cr:
+            tr = LEFT if feet_x[LEFT] <= feet_x[RIGHT] else RIGHT
+            self.phase, self.stance, self.leading = PHASE_DS, tr, 1 - tr
+            self.c_last = feet_x[1 - tr]
+        else:
+            st = RIGHT if cr and not cl else LEFT     # flight at start: take the left leg
+            self._lift_off(hip_angle, alpha, st, PHASE_SS if (cl or cr) else PHASE_FLIGHT)
+            self.c_last = feet_x[st]
+
+    def _lift_off(self, hip_angle, alpha, stance, phase):
+        """The other leg leaves the ground: latch α_lo and θ_lo (eqs. 21–22)."""
+        self.phase, self.stance, self.leading = phase, stance, -1
+        self.alpha_lo = alpha[stance]
+        self.theta_lo = self._sigma(1 - stance) * hip_angle
+
+    @staticmethod
+    def _sigma(swing: int) -> float:
+        """θ_rel = σ·hip_angle: +1 with the right leg swinging, −1 with the left."""
+        return 1.0 if swing == RIGHT else -1.0
+
+    # --- phase logic --------------------------------------------------------------------
+    # Below, the per-leg plant outputs are (left, right) pairs: ``alpha`` (alpha_left/right),
+    # ``feet_x`` (c_left/right) and ``contact`` (contact_left/right, as bools).
+    def rho(self, v) -> float:
+        return self._rho((v["alpha_left"], v["alpha_right"]))
+
+    def _rho(self, alpha) -> float:
+        return rho_of_alpha(alpha[self.stance], self.alpha_lo, self.params.alpha_td)
+
+    def _advance_phase(self, v):
+        self._next_phase(v["x"], v["hip_angle"], (v["alpha_left"], v["alpha_right"]),
+                         (v["c_left"], v["c_right"]),
+                         (bool(v["contact_left"]), bool(v["contact_right"])))
+
+    def _next_phase(self, x, hip_angle, alpha, feet_x, contact):
+        if self.phase == 0:
+            self._initialise(hip_angle, alpha, feet_x, contact)
+            return
+        if self.phase in (PHASE_SS, PHASE_FLIGHT):
+            st, sw = self.stance, 1 - self.stance
+            if contact[sw] and self._rho(alpha) >= self.params.rho_touchdown_min:
+                self.phase, self.leading = PHASE_DS, sw          # touch-down of the swing leg
+                self.c_last = feet_x[sw]
+                self.s_footfall = x - self.c_last
+                self.steps += 1
+                if not contact[st]:                               # landed from flight
+                    self._lift_off(hip_angle, alpha, sw, PHASE_SS)
+            elif contact[st]:
+                self.phase = PHASE_SS
+            elif not contact[sw]:
+                self.phase = PHASE_FLIGHT
+        elif self.phase == PHASE_DS:
+            tr, ld = self.stance, self.leading
+            if contact[ld] and not contact[tr]:
+                self._lift_off(hip_angle, alpha, ld, PHASE_SS)    # trailing leg lifts off
+            elif not contact[ld] and not contact[tr]:
+                self._lift_off(hip_angle, alpha, ld, PHASE_FLIGHT)
+            elif contact[tr] and not contact[ld]:                 # leading foot bounced off
+                self.phase, self.leading = PHASE_SS, -1
+                self.steps -= 1
+                self.c_last, self.s_footfall = feet_x[tr], math.nan
+
+    update = previous_biped_update
+
+
 PREVIOUS_REFERENCE_FIELDS = ("_omega", "_phase_origin", "_i_times_k", "_series")
 
 
@@ -240,17 +346,16 @@ PREVIOUS_REFERENCE_FIELDS = ("_omega", "_phase_origin", "_i_times_k", "_series")
 def previous_implementation(references):
     """The controllers with the baseline update and evaluation; ``references`` (every one
     the controllers evaluate) get the complex matrices the previous constructor built."""
-    saved = (FourierReference.evaluate, StiffnessController.update, BipedController.update)
+    saved = (FourierReference.evaluate, StiffnessController.update)
     for ref in references:
         for name, value in zip(PREVIOUS_REFERENCE_FIELDS, complex_product_series(ref)):
             object.__setattr__(ref, name, value)
     FourierReference.evaluate = complex_product_evaluate
     StiffnessController.update = previous_stiffness_update
-    BipedController.update = previous_biped_update
     try:
         yield
     finally:
-        FourierReference.evaluate, StiffnessController.update, BipedController.update = saved
+        FourierReference.evaluate, StiffnessController.update = saved
         for ref in references:
             for name in PREVIOUS_REFERENCE_FIELDS:
                 object.__delattr__(ref, name)
@@ -329,13 +434,16 @@ def max_relative_difference(a_outputs, b_outputs) -> float:
     return worst
 
 
-def per_update(name, controller, samples, update, references):
+def per_update(name, controller, samples, update, references, previous=None):
+    """``previous``: the baseline controller object, where it is not ``controller`` with the
+    baseline methods."""
     replay_outputs(controller, samples[:20], update)         # compiles (or loads) the kernels
     t_new, _ = best_time(lambda: replay(controller, samples, update), UPDATE_REPEATS)
     new = replay_outputs(controller, samples, update)
+    baseline = previous or controller
     with previous_implementation(references):
-        t_old, _ = best_time(lambda: replay(controller, samples, update), UPDATE_REPEATS)
-        old = replay_outputs(controller, samples, update)
+        t_old, _ = best_time(lambda: replay(baseline, samples, update), UPDATE_REPEATS)
+        old = replay_outputs(baseline, samples, update)
     n = len(samples)
     print(f"{name:22s} {n:6d} {t_old / n * 1e6:9.1f} {t_new / n * 1e6:9.1f} "
           f"{t_old / t_new:7.1f}   {max_relative_difference(old, new):.1e}")
@@ -408,9 +516,11 @@ def main():
     walk = bw.run_walk(reference, stop_time=WALK_RUN)
     start = PASSIVE_START
     biped = BipedController(bw.WALK_CONTROL, reference)
-    biped.start_single_support(LEFT, start.alpha_lo, start.theta_lo, start.x0)
+    previous = PreviousBipedController(bw.WALK_CONTROL, reference)
+    for controller in (biped, previous):
+        controller.start_single_support(LEFT, start.alpha_lo, start.theta_lo, start.x0)
     per_update("BipedController", biped, biped_samples(walk), lambda c, v: c.update(v),
-               [reference])
+               [reference], previous)
 
 
 if __name__ == "__main__":

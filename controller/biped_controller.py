@@ -1,14 +1,14 @@
 """Controller of the four-link biped (paper Sec. VI, Fig. 9): phase logic, step
 parametrisation ρ (21), minimum-jerk hip swing (22), swing-leg retraction (23) and the
-S-SLIP knee-stiffness law (Sec. III, eqs. 16–20) on the stance knee(s): the S-SLIP
-controller's kernel (``controller.stiffness_law.law_inputs_on_reference``), one call per
-sample; the phase logic and the hip stay Python.
+S-SLIP knee-stiffness law (Sec. III, eqs. 16–20) on the stance knee(s), the S-SLIP
+controller's kernel (``controller.stiffness_law.law_inputs_on_reference``): the whole sample
+is one kernel call (:func:`control_sample`, numba-compiled like the plant's kernels).
 
 Sampled data: :meth:`BipedController.update` is called once per communication point with
 the plant's outputs (names as in docs/biped.md, see ``INPUT_NAMES``) and returns the knee
 stiffness/equilibrium commands per physical knee and the hip-torque command, held until
-the next point. The controller's fields are immutable values (frozen parameters and reference,
-numbers), so ``copy.copy`` is a complete copy (``controller.plain_state``).
+the next point. The controller's mutable state is one float vector, so ``copy.copy`` is a
+complete copy.
 
 Conventions (plant: docs/biped.md):
 
@@ -31,16 +31,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from operator import itemgetter
+
+import numpy as np
 
 from plant.codes import LEFT, PHASE_DS, PHASE_FLIGHT, PHASE_SS, RIGHT
 from plant.component import FINITE, NON_NEGATIVE, between, one_of
+from plant._jit import njit
 from plant.ideal_actuator import U_MAX
 
-from .plain_state import PlainState
 from .min_jerk import min_jerk, min_jerk_piece
-from .references import FourierReference
+from .references import FourierReference, fourier_values, kernel_vector
 from .stiffness_law import LAW_RANGES, REGIME_OFF, LawParams, law_inputs_on_reference
 
 HIP_DS_MODES = ("free", "hold")
@@ -138,6 +140,20 @@ class BipedControlOutput:
     steps: int                # touch-downs counted
 
 
+# Layout of BipedControlParams.kernel_data, what the sample kernel reads
+(K_BETA0, K_BETA_RET, K_ALPHA_TD, K_SPLIT1, K_SPLIT2, K_SPLIT3, K_KP_HIP, K_KD_HIP,
+ K_FF_INERTIA, K_TAU_MAX, K_HOLD_HIP_IN_DS, K_RHO_TOUCHDOWN_MIN, K_STIFFNESS_CONTROL, K_ZETA0,
+ K_U_MAX, K_THETA_TD_REL) = range(16)
+# Layout of BipedController.state, the controller's whole mutable state; phase 0: not yet
+# initialised
+(S_PHASE, S_STANCE, S_LEADING, S_ALPHA_LO, S_THETA_LO, S_C_LAST, S_S_FOOTFALL,
+ S_STEPS) = range(8)
+STATE_SIZE = 8
+#: fields of BipedControlOutput held as integers (the sample kernel writes floats)
+INTEGER_FIELDS = ("phase", "stance_leg", "leading_leg", "regime", "steps")
+
+
+@njit(cache=True)
 def rho_of_alpha(alpha: float, alpha_lo: float, alpha_td: float) -> float:
     """Eq. (21): 0 for α ≤ α_lo, linear, 1 for α ≥ α_td (1 if α_td ≤ α_lo)."""
     if alpha >= alpha_td:
@@ -147,6 +163,7 @@ def rho_of_alpha(alpha: float, alpha_lo: float, alpha_td: float) -> float:
     return (alpha - alpha_lo) / (alpha_td - alpha_lo)
 
 
+@njit(cache=True)
 def retraction(rho: float, beta0: float, beta_ret: float,
                splits=(0.3, 0.6, 0.85)) -> tuple[float, float]:
     """Eq. (23): (β*, dβ*/dρ) of the swing knee; r1 = β0 → β_ret on [0, s1], hold β_ret to
@@ -175,35 +192,217 @@ def swing_posture(params: BipedControlParams, alpha_lo: float, theta_lo: float, 
     return theta, dtheta * drho, beta, dbeta * drho
 
 
+@njit(cache=True)
 def alpha_rate(x, y, vx, vy, c) -> float:
     """dα/dt of a leg whose foot rests at (c, 0): α = atan2(y, c − x)."""
     dx = c - x
     return (dx * vy + y * vx) / (dx * dx + y * y)
 
 
+@njit(cache=True)
+def _of_leg(leg, left, right):
+    return left if leg == LEFT else right
+
+
+@njit(cache=True)
+def _sigma(swing) -> float:
+    """θ_rel = σ·hip_angle: +1 with the right leg swinging, −1 with the left."""
+    return 1.0 if swing == RIGHT else -1.0
+
+
+@njit(cache=True)
+def _lift_off(state, hip_angle, alpha_left, alpha_right, stance, phase):
+    """The other leg leaves the ground: latch α_lo and θ_lo (eqs. 21–22)."""
+    state[S_PHASE], state[S_STANCE], state[S_LEADING] = phase, stance, -1
+    state[S_ALPHA_LO] = _of_leg(stance, alpha_left, alpha_right)
+    state[S_THETA_LO] = _sigma(1 - stance) * hip_angle
+
+
+@njit(cache=True)
+def _initialise(state, hip_angle, alpha_left, alpha_right, c_left, c_right, contact_left,
+                contact_right):
+    state[S_S_FOOTFALL] = math.nan
+    if contact_left and contact_right:
+        trailing = LEFT if c_left <= c_right else RIGHT
+        state[S_PHASE], state[S_STANCE], state[S_LEADING] = PHASE_DS, trailing, 1 - trailing
+        state[S_C_LAST] = _of_leg(1 - trailing, c_left, c_right)
+    else:
+        stance = RIGHT if contact_right and not contact_left else LEFT  # flight: the left leg
+        _lift_off(state, hip_angle, alpha_left, alpha_right, stance,
+                  PHASE_SS if (contact_left or contact_right) else PHASE_FLIGHT)
+        state[S_C_LAST] = _of_leg(stance, c_left, c_right)
+
+
+@njit(cache=True)
+def next_phase(k, state, x, hip_angle, alpha_left, alpha_right, c_left, c_right,
+               contact_left, contact_right):
+    """The phase logic: ``state`` (layout ``S_*``) after this sample's contact sensors. SS,
+    DS (the trailing leg is the one that was in stance), flight; a swing foot touching the
+    ground with ρ < ``rho_touchdown_min`` is a scuff, not a touch-down."""
+    phase = int(state[S_PHASE])
+    if phase == 0:
+        _initialise(state, hip_angle, alpha_left, alpha_right, c_left, c_right, contact_left,
+                    contact_right)
+        return
+    if phase == PHASE_SS or phase == PHASE_FLIGHT:
+        stance = int(state[S_STANCE])
+        swing = 1 - stance
+        stance_contact = _of_leg(stance, contact_left, contact_right)
+        swing_contact = _of_leg(swing, contact_left, contact_right)
+        rho = rho_of_alpha(_of_leg(stance, alpha_left, alpha_right), state[S_ALPHA_LO],
+                           k[K_ALPHA_TD])
+        if swing_contact and rho >= k[K_RHO_TOUCHDOWN_MIN]:      # touch-down of the swing leg
+            state[S_PHASE], state[S_LEADING] = PHASE_DS, swing
+            state[S_C_LAST] = _of_leg(swing, c_left, c_right)
+            state[S_S_FOOTFALL] = x - state[S_C_LAST]
+            state[S_STEPS] += 1.0
+            if not stance_contact:                                # landed from flight
+                _lift_off(state, hip_angle, alpha_left, alpha_right, swing, PHASE_SS)
+        elif stance_contact:
+            state[S_PHASE] = PHASE_SS
+        elif not swing_contact:
+            state[S_PHASE] = PHASE_FLIGHT
+    elif phase == PHASE_DS:
+        trailing, leading = int(state[S_STANCE]), int(state[S_LEADING])
+        trailing_contact = _of_leg(trailing, contact_left, contact_right)
+        leading_contact = _of_leg(leading, contact_left, contact_right)
+        if leading_contact and not trailing_contact:              # trailing leg lifts off
+            _lift_off(state, hip_angle, alpha_left, alpha_right, leading, PHASE_SS)
+        elif not leading_contact and not trailing_contact:
+            _lift_off(state, hip_angle, alpha_left, alpha_right, leading, PHASE_FLIGHT)
+        elif trailing_contact and not leading_contact:            # leading foot bounced off
+            state[S_PHASE], state[S_LEADING] = PHASE_SS, -1
+            state[S_STEPS] -= 1.0
+            state[S_C_LAST] = _of_leg(trailing, c_left, c_right)
+            state[S_S_FOOTFALL] = math.nan
+
+
+@njit(cache=True)
+def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
+                   alpha_right, c_left, c_right, contact_left, contact_right):
+    """One sample of the Sec. VI controller: the phase logic (:func:`next_phase`) on
+    ``state``, then the hip torque (ρ (21), min-jerk swing (22)), the swing knee's
+    retraction (23) and the S-SLIP law (16–20) on the stance knee(s), written to ``out`` in
+    the order of the BipedControlOutput fields. ``k``: BipedControlParams.kernel_data;
+    ``ref``: the reference's kernel_data (empty: none); ``law``: LawParams.kernel_data."""
+    next_phase(k, state, x, hip_angle, alpha_left, alpha_right, c_left, c_right, contact_left,
+               contact_right)
+    phase, stance, leading = int(state[S_PHASE]), int(state[S_STANCE]), int(state[S_LEADING])
+    beta0, zeta0 = k[K_BETA0], k[K_ZETA0]
+    beta_eq_left = beta_eq_right = beta0
+    u_left = u_right = 0.0
+    regime, h1, h2 = REGIME_OFF, math.nan, math.nan
+    c_stance = _of_leg(stance, c_left, c_right)
+    s = x - state[S_C_LAST]
+    theta_td_rel = k[K_THETA_TD_REL]
+    if phase == PHASE_DS:
+        rho, theta_ref, dtheta_ref, beta_ref = 1.0, math.nan, 0.0, beta0
+        if k[K_HOLD_HIP_IN_DS] != 0.0:
+            theta_ref = _sigma(stance) * theta_td_rel
+            tau = k[K_KP_HIP] * (theta_ref - hip_angle) - k[K_KD_HIP] * dhip_angle
+        else:
+            tau = 0.0
+    else:
+        swing = 1 - stance
+        alpha_lo = state[S_ALPHA_LO]
+        rho = rho_of_alpha(_of_leg(stance, alpha_left, alpha_right), alpha_lo, k[K_ALPHA_TD])
+        span = k[K_ALPHA_TD] - alpha_lo
+        linear = 0.0 < rho < 1.0 and span > 0.0
+        drho = alpha_rate(x, y, vx, vy, c_stance) / span if linear else 0.0
+        th, dth, ddth = min_jerk(rho, state[S_THETA_LO], theta_td_rel)
+        sig = _sigma(swing)
+        theta_ref, dtheta_ref = sig * th, sig * dth * drho
+        tau = (k[K_KP_HIP] * (theta_ref - hip_angle)
+               + k[K_KD_HIP] * (dtheta_ref - dhip_angle)
+               + k[K_FF_INERTIA] * sig * ddth * drho * drho)
+        beta_ref, _ = retraction(rho, beta0, k[K_BETA_RET],
+                                 (k[K_SPLIT1], k[K_SPLIT2], k[K_SPLIT3]))
+        if swing == LEFT:
+            beta_eq_left = beta_ref
+        else:
+            beta_eq_right = beta_ref
+    if k[K_STIFFNESS_CONTROL] != 0.0 and (phase == PHASE_SS or phase == PHASE_DS):
+        double_support = phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
+        c2 = _of_leg(leading, c_left, c_right) if double_support else math.nan
+        u1, u2, regime, h1, h2 = law_inputs_on_reference(
+            x, y, vx, vy, c_stance, c2, double_support, s, state[S_S_FOOTFALL], ref, law)
+        if stance == LEFT:
+            u_left = u1
+        else:
+            u_right = u1
+        if double_support:
+            if leading == LEFT:
+                u_left = u2
+            else:
+                u_right = u2
+    elif len(ref) > 0:
+        y_ref, _, _, v_ref, _ = fourier_values(s, state[S_S_FOOTFALL], ref)
+        h1, h2 = y - y_ref, vx - v_ref
+    tau_max = k[K_TAU_MAX]
+    tau = min(tau_max, max(-tau_max, tau))
+    zeta_max = zeta0 + k[K_U_MAX]
+    out[0] = min(zeta_max, max(0.0, zeta0 + u_left))
+    out[1] = min(zeta_max, max(0.0, zeta0 + u_right))
+    out[2], out[3], out[4], out[5], out[6] = beta_eq_left, beta_eq_right, tau, u_left, u_right
+    out[7], out[8], out[9] = phase, stance, leading
+    out[10], out[11], out[12], out[13] = rho, state[S_ALPHA_LO], theta_ref, dtheta_ref
+    out[14], out[15], out[16], out[17] = beta_ref, regime, h1, h2
+    out[18], out[19] = s, state[S_STEPS]
+
+
+_INT_POSITIONS = tuple(i for i, f in enumerate(fields(BipedControlOutput))
+                       if f.name in INTEGER_FIELDS)
+OUTPUT_SIZE = len(fields(BipedControlOutput))
+
+
 @dataclass
-class BipedController(PlainState):
+class BipedController:
     """Sec. VI controller; ``reference`` (FourierReference in s = x − c_last) is needed only
-    when ``params.stiffness_control`` is on. Every field is an immutable value, so
-    ``copy.copy`` (and ``copy.deepcopy``, the same) is complete and independent."""
+    when ``params.stiffness_control`` is on. Its mutable state is the float vector
+    :attr:`state` (layout ``S_*``; read through the properties), so ``copy.copy`` (and
+    ``copy.deepcopy``, the same) copies that vector and shares the frozen parameters and
+    reference: a complete, independent controller. One sample is one kernel call
+    (:func:`control_sample`)."""
 
     params: BipedControlParams = BipedControlParams()
     reference: FourierReference | None = None
-    phase: int = 0            # 0: not yet initialised
-    stance: int = LEFT        # SS stance / DS trailing / flight: leg last in contact
-    leading: int = -1
-    alpha_lo: float = math.nan
-    theta_lo: float = math.nan   # swing-minus-stance hip angle at swing lift-off
-    c_last: float = math.nan
-    s_footfall: float = math.nan   # phase s at the last footfall (nan: none seen yet)
-    steps: int = 0
 
     def __post_init__(self):
-        self._law = self.params.law()
         if self.params.stiffness_control and self.reference is None:
             raise ValueError("stiffness control needs a reference")
+        p = self.params
+        self._law = p.law()
+        self._kernel_params = kernel_vector([
+            p.beta0, p.beta_ret, p.alpha_td, *p.splits, p.kp_hip, p.kd_hip, p.ff_inertia,
+            p.tau_max, float(p.hip_in_ds == "hold"), p.rho_touchdown_min,
+            float(p.stiffness_control), p.zeta0, p.u_max, p.theta_td_rel])
+        self._reference_data = (kernel_vector(()) if self.reference is None
+                                else self.reference.kernel_data)
+        self.state = np.zeros(STATE_SIZE)
+        self.state[S_STANCE], self.state[S_LEADING] = LEFT, -1
+        self.state[S_ALPHA_LO:S_STEPS] = math.nan
 
-    # --- initialisation ---------------------------------------------------------------
+    def __copy__(self):
+        twin = object.__new__(BipedController)
+        twin.__dict__.update(self.__dict__)
+        twin.state = self.state.copy()
+        return twin
+
+    def __deepcopy__(self, memo):
+        return self.__copy__()
+
+    phase = property(lambda self: int(self.state[S_PHASE]), doc="0 until the first sample")
+    stance = property(lambda self: int(self.state[S_STANCE]),
+                      doc="SS stance / DS trailing / flight: the leg last in contact")
+    leading = property(lambda self: int(self.state[S_LEADING]), doc="DS leading leg, else -1")
+    alpha_lo = property(lambda self: float(self.state[S_ALPHA_LO]))
+    theta_lo = property(lambda self: float(self.state[S_THETA_LO]),
+                        doc="swing-minus-stance hip angle at the swing lift-off")
+    c_last = property(lambda self: float(self.state[S_C_LAST]))
+    s_footfall = property(lambda self: float(self.state[S_S_FOOTFALL]),
+                          doc="phase s at the last footfall (nan: none seen yet)")
+    steps = property(lambda self: int(self.state[S_STEPS]), doc="touch-downs counted")
+
     def start_single_support(self, stance: int, alpha_lo: float, theta_lo: float,
                              c_stance: float):
         """Start in SS on ``stance`` as if the other leg had lifted off at α_lo with the
@@ -211,131 +410,29 @@ class BipedController(PlainState):
         for name, value in (("alpha_lo", alpha_lo), ("theta_lo", theta_lo),
                             ("c_stance", c_stance)):
             START_RANGES[name].check(name, value)
-        self.phase, self.stance, self.leading = PHASE_SS, stance, -1
-        self.alpha_lo, self.theta_lo, self.c_last = alpha_lo, theta_lo, c_stance
-        self.s_footfall = math.nan
+        state = self.state
+        state[S_PHASE], state[S_STANCE], state[S_LEADING] = PHASE_SS, stance, -1
+        state[S_ALPHA_LO], state[S_THETA_LO], state[S_C_LAST] = alpha_lo, theta_lo, c_stance
+        state[S_S_FOOTFALL] = math.nan
 
-    def _initialise(self, hip_angle, alpha, feet_x, contact):
-        self.s_footfall = math.nan
-        cl, cr = contact
-        if cl and cr:
-            tr = LEFT if feet_x[LEFT] <= feet_x[RIGHT] else RIGHT
-            self.phase, self.stance, self.leading = PHASE_DS, tr, 1 - tr
-            self.c_last = feet_x[1 - tr]
-        else:
-            st = RIGHT if cr and not cl else LEFT     # flight at start: take the left leg
-            self._lift_off(hip_angle, alpha, st, PHASE_SS if (cl or cr) else PHASE_FLIGHT)
-            self.c_last = feet_x[st]
-
-    def _lift_off(self, hip_angle, alpha, stance, phase):
-        """The other leg leaves the ground: latch α_lo and θ_lo (eqs. 21–22)."""
-        self.phase, self.stance, self.leading = phase, stance, -1
-        self.alpha_lo = alpha[stance]
-        self.theta_lo = self._sigma(1 - stance) * hip_angle
-
-    @staticmethod
-    def _sigma(swing: int) -> float:
-        """θ_rel = σ·hip_angle: +1 with the right leg swinging, −1 with the left."""
-        return 1.0 if swing == RIGHT else -1.0
-
-    # --- phase logic --------------------------------------------------------------------
-    # Below, the per-leg plant outputs are (left, right) pairs: ``alpha`` (alpha_left/right),
-    # ``feet_x`` (c_left/right) and ``contact`` (contact_left/right, as bools).
-    def rho(self, v) -> float:
-        return self._rho((v["alpha_left"], v["alpha_right"]))
-
-    def _rho(self, alpha) -> float:
-        return rho_of_alpha(alpha[self.stance], self.alpha_lo, self.params.alpha_td)
-
-    def _advance_phase(self, v):
-        self._next_phase(v["x"], v["hip_angle"], (v["alpha_left"], v["alpha_right"]),
-                         (v["c_left"], v["c_right"]),
-                         (bool(v["contact_left"]), bool(v["contact_right"])))
-
-    def _next_phase(self, x, hip_angle, alpha, feet_x, contact):
-        if self.phase == 0:
-            self._initialise(hip_angle, alpha, feet_x, contact)
-            return
-        if self.phase in (PHASE_SS, PHASE_FLIGHT):
-            st, sw = self.stance, 1 - self.stance
-            if contact[sw] and self._rho(alpha) >= self.params.rho_touchdown_min:
-                self.phase, self.leading = PHASE_DS, sw          # touch-down of the swing leg
-                self.c_last = feet_x[sw]
-                self.s_footfall = x - self.c_last
-                self.steps += 1
-                if not contact[st]:                               # landed from flight
-                    self._lift_off(hip_angle, alpha, sw, PHASE_SS)
-            elif contact[st]:
-                self.phase = PHASE_SS
-            elif not contact[sw]:
-                self.phase = PHASE_FLIGHT
-        elif self.phase == PHASE_DS:
-            tr, ld = self.stance, self.leading
-            if contact[ld] and not contact[tr]:
-                self._lift_off(hip_angle, alpha, ld, PHASE_SS)    # trailing leg lifts off
-            elif not contact[ld] and not contact[tr]:
-                self._lift_off(hip_angle, alpha, ld, PHASE_FLIGHT)
-            elif contact[tr] and not contact[ld]:                 # leading foot bounced off
-                self.phase, self.leading = PHASE_SS, -1
-                self.steps -= 1
-                self.c_last, self.s_footfall = feet_x[tr], math.nan
-
-    # --- the control law ----------------------------------------------------------------
     def update(self, v: Mapping[str, float]) -> BipedControlOutput:
         """Commands at this sample from the plant outputs ``v`` (see ``INPUT_NAMES``);
         commits the controller state (phase, latches, step count)."""
         return self.update_from(*_INPUTS(v))
 
-    def update_from(self, x, y, vx, vy, hip_angle, dhip_angle, alpha_left, alpha_right,
-                    c_left, c_right, contact_left, contact_right) -> BipedControlOutput:
+    def update_from(self, *inputs) -> BipedControlOutput:
         """:meth:`update` with the plant outputs as arguments, in the order of
-        ``INPUT_NAMES`` (what the BipedController component has)."""
-        p = self.params
-        alpha, feet_x = (alpha_left, alpha_right), (c_left, c_right)
-        self._next_phase(x, hip_angle, alpha, feet_x, (bool(contact_left), bool(contact_right)))
-        phase, stance = self.phase, self.stance
-        beta_eq = [p.beta0, p.beta0]
-        u = [0.0, 0.0]
-        regime, h1, h2 = REGIME_OFF, math.nan, math.nan
-        s = x - self.c_last
-        if phase == PHASE_DS:
-            rho, theta_ref, dtheta_ref, beta_ref = 1.0, math.nan, 0.0, p.beta0
-            if p.hip_in_ds == "hold":
-                theta_ref = self._sigma(stance) * p.theta_td_rel
-                tau = p.kp_hip * (theta_ref - hip_angle) - p.kd_hip * dhip_angle
-            else:
-                tau = 0.0
-        else:
-            swing = 1 - stance
-            rho = self._rho(alpha)
-            span = p.alpha_td - self.alpha_lo
-            linear = 0.0 < rho < 1.0 and span > 0.0
-            drho = alpha_rate(x, y, vx, vy, feet_x[stance]) / span if linear else 0.0
-            th, dth, ddth = min_jerk(rho, self.theta_lo, p.theta_td_rel)
-            sig = self._sigma(swing)
-            theta_ref, dtheta_ref = sig * th, sig * dth * drho
-            tau = (p.kp_hip * (theta_ref - hip_angle)
-                   + p.kd_hip * (dtheta_ref - dhip_angle)
-                   + p.ff_inertia * sig * ddth * drho * drho)
-            beta_ref, _ = retraction(rho, p.beta0, p.beta_ret, p.splits)
-            beta_eq[swing] = beta_ref
-        if p.stiffness_control and (phase == PHASE_SS or phase == PHASE_DS):
-            double_support = phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
-            c2 = feet_x[self.leading] if double_support else math.nan
-            u1, u2, regime, h1, h2 = law_inputs_on_reference(
-                x, y, vx, vy, feet_x[stance], c2, double_support, s, self.s_footfall,
-                self.reference.kernel_data, self._law.kernel_data)
-            u[stance] = u1
-            if double_support:
-                u[self.leading] = u2
-        elif self.reference is not None:
-            y_ref, _, _, v_ref, _ = self.reference.evaluate(s, self.s_footfall)
-            h1, h2 = y - y_ref, vx - v_ref
-        tau = min(p.tau_max, max(-p.tau_max, tau))
-        zmax = p.zeta0 + p.u_max
-        u_left, u_right = u
-        return BipedControlOutput(min(zmax, max(0.0, p.zeta0 + u_left)),
-                                  min(zmax, max(0.0, p.zeta0 + u_right)), beta_eq[0],
-                                  beta_eq[1], tau, u_left, u_right, phase, stance,
-                                  self.leading, rho, self.alpha_lo, theta_ref, dtheta_ref,
-                                  beta_ref, regime, h1, h2, s, self.steps)
+        ``INPUT_NAMES``."""
+        values = self.sample_into(np.empty(OUTPUT_SIZE), *inputs).tolist()
+        for i in _INT_POSITIONS:
+            values[i] = int(values[i])
+        return BipedControlOutput(*values)
+
+    def sample_into(self, out: np.ndarray, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
+                    alpha_right, c_left, c_right, contact_left, contact_right) -> np.ndarray:
+        """:meth:`update_from` writing the outputs into the float vector ``out`` (the
+        BipedControlOutput fields in order, integers as floats); returns ``out``."""
+        control_sample(self._kernel_params, self._reference_data, self._law.kernel_data,
+                       self.state, out, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
+                       alpha_right, c_left, c_right, bool(contact_left), bool(contact_right))
+        return out

@@ -8,11 +8,14 @@ held over the step.
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 from operator import attrgetter, itemgetter
 from pathlib import Path
 
+import numpy as np
+
 from plant.component import (INPUT, OUTPUT, PARAMETER, ParameterError, SampledController,
-                             boolean, integer, one_of, real, string)
+                             boolean, consecutive_slots, integer, one_of, real, string)
 from plant.biped_start import PASSIVE_START
 from plant.codes import LEFT, PHASE_DS
 from plant.gaits import Y0_GUESS_RANGE, GaitNotFound
@@ -22,7 +25,8 @@ from plant.params import (ALPHA0_RANGE, FROUDE_RANGE, PAPER_SSLIP, ZETA_N_RANGE,
 
 from . import references
 from .biped_controller import (BIPED_CONTROL_RANGES, HIP_DS_MODES, HIP_IN_DS_RANGE, INPUT_NAMES,
-                               START_RANGES, BipedControlParams, BipedController)
+                               OUTPUT_SIZE, START_RANGES, BipedControlOutput,
+                               BipedControlParams, BipedController)
 from .gait_controller import (BLEND_CURVE_RANGE, BLEND_CURVES, BLEND_STEPS_RANGE,
                               SWITCH_METHOD_RANGE, SWITCH_METHODS, SWITCH_X_RANGE, GaitSchedule,
                               StiffnessController)
@@ -298,6 +302,7 @@ class BipedControllerComponent(SampledController):
         self._reference()
 
     def build(self):
+        self._sample = np.empty(OUTPUT_SIZE)   # written by each sample, published at once
         self.controller = BipedController(self._params(), self._reference())
         self.controller.start_single_support(0, self["start_alpha_lo"], self["start_theta_lo"],
                                              self["start_c_stance"])
@@ -311,10 +316,11 @@ class BipedControllerComponent(SampledController):
         return _BIPED_INPUT_VALUES(self.values)
 
     def compute(self, controller, inputs):
-        return controller.update_from(*inputs)
+        return controller.sample_into(self._sample, *inputs)
 
     def publish_output(self, out):
         """Undefined values (NaN: no reference, no hip reference in DS) are published as 0."""
+        out = out.tolist()
         store = self.values
         store[_BIPED_COMMAND_SLOTS] = [value if math.isfinite(value) else 0.0
                                        for value in _BIPED_COMMAND_FIELDS(out)]
@@ -338,23 +344,20 @@ class BipedControllerComponent(SampledController):
             raise ParameterError(f"parameter reference: {error}") from None
 
 
-def _slots(component, names) -> slice:
-    """The slice of ``component``'s values holding the variables ``names``, declared
-    consecutively in this order (so that they are published in one assignment)."""
-    first = component.index[names[0]]
-    if [component.index[name] for name in names] != list(range(first, first + len(names))):
-        raise ValueError(f"{component.__name__}: {names} are not consecutive")
-    return slice(first, first + len(names))
-
-
-_BIPED_COMMAND_SLOTS = _slots(BipedControllerComponent, [n for n, *_ in BIPED_COMMANDS])
-_BIPED_COMMAND_FIELDS = attrgetter(*(field for _, field, *_ in BIPED_COMMANDS))
-_BIPED_INTEGER_SLOTS = _slots(BipedControllerComponent, [n for n, *_ in BIPED_INTEGERS])
-_BIPED_INTEGER_FIELDS = attrgetter(*(field for _, field, _ in BIPED_INTEGERS))
+_BIPED_COMMAND_SLOTS = consecutive_slots(BipedControllerComponent,
+                                         [n for n, *_ in BIPED_COMMANDS])
+# positions in the controller's sample vector (the BipedControlOutput fields in order)
+_BIPED_OUTPUT_FIELDS = [f.name for f in fields(BipedControlOutput)]
+_BIPED_COMMAND_FIELDS = itemgetter(*(_BIPED_OUTPUT_FIELDS.index(field)
+                                     for _, field, *_ in BIPED_COMMANDS))
+_BIPED_INTEGER_SLOTS = consecutive_slots(BipedControllerComponent,
+                                         [n for n, *_ in BIPED_INTEGERS])
+_BIPED_INTEGER_FIELDS = itemgetter(*(_BIPED_OUTPUT_FIELDS.index(field)
+                                     for _, field, _ in BIPED_INTEGERS))
 _BIPED_INPUT_VALUES = itemgetter(*(BipedControllerComponent.index[n] for n in INPUT_NAMES))
-_STIFFNESS_REAL_SLOTS = _slots(StiffnessControllerComponent,
-                               [n for n, *_ in STIFFNESS_REAL_OUTPUTS])
-_STIFFNESS_INTEGER_SLOTS = _slots(StiffnessControllerComponent,
-                                  [n for n, *_ in STIFFNESS_INTEGER_OUTPUTS])
+_STIFFNESS_REAL_SLOTS = consecutive_slots(StiffnessControllerComponent,
+                                          [n for n, *_ in STIFFNESS_REAL_OUTPUTS])
+_STIFFNESS_INTEGER_SLOTS = consecutive_slots(StiffnessControllerComponent,
+                                             [n for n, *_ in STIFFNESS_INTEGER_OUTPUTS])
 _STIFFNESS_INPUT_VALUES = itemgetter(*(StiffnessControllerComponent.index[n] for n in (
     "x", "y", "vx", "vy", "c_left", "c_right", "phase", "stance_leg", "leading_leg")))

@@ -183,6 +183,15 @@ def fill_outputs(hs, P, out, work):
     out[O_EVENT_TIME] = hs[H_EVENT]
 
 
+@njit(cache=True)
+def integrate_with_outputs(hs, P, t_end, rtol, atol, max_step, work, out):
+    """:func:`plant.dop853.integrate`, then :func:`fill_outputs` at the time reached: a
+    step and its outputs in one kernel call."""
+    reached = integrate(hs, P, t_end, rtol, atol, max_step, work)
+    fill_outputs(hs, P, out, work)
+    return reached
+
+
 def standing_state(params: BipedParams, feet_apart: float = 0.3, drop: float = 0.0,
                    beta: float | None = None, x: float = 0.0) -> np.ndarray:
     """State (q, q̇, z) of the robot at rest with both knees at ``beta`` (default β0), the
@@ -315,8 +324,11 @@ class BipedSimulator:
         if self.method == "scipy-DOP853":
             self._advance_scipy(t_end)
             return
-        reached = integrate(self.hs, self.P, t_end, self.rtol, self.atol, self.max_step,
-                            self._work)
+        out = np.empty(N_OUTPUTS)
+        reached = integrate_with_outputs(self.hs, self.P, t_end, self.rtol, self.atol,
+                                         self.max_step, self._work, out)
+        out.flags.writeable = False
+        self._outputs = out
         if reached < t_end:
             raise ComponentError(f"biped integration stalled at t = {reached!r} s: the step "
                                  f"size fell below 10 ulp of t, or more than "

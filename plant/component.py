@@ -196,6 +196,16 @@ def _tuple_getter(indices: tuple[int, ...]):
     return itemgetter(*indices)
 
 
+
+def consecutive_slots(component, names) -> slice:
+    """The slice of ``component``'s values holding the variables ``names``, declared
+    consecutively in this order (so that they are written in one slice assignment)."""
+    first = component.index[names[0]]
+    if [component.index[name] for name in names] != list(range(first, first + len(names))):
+        raise ValueError(f"{component.__name__}: {names} are not consecutive")
+    return slice(first, first + len(names))
+
+
 class Component:
     """Base of every vskwalk component.
 
@@ -214,6 +224,8 @@ class Component:
     #: True for sampled-data components: after a step the outputs hold the last sample until
     #: the inputs of the next communication point are set (even to unchanged values)
     holds_outputs = False
+    #: True where :meth:`advance` writes every output itself: none is computed after a step
+    publishes_in_advance = False
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -345,7 +357,8 @@ class Component:
             raise ComponentError(f"input {bad} = {self[bad]!r} is not finite at t = {t!r} s")
         running = self.advance(t, h) is not False   # (outputs after it: no refresh before)
         self.time = t + h
-        self._pending = _FRESH if self.holds_outputs else _STEPPED
+        self._pending = (_FRESH if self.holds_outputs or self.publishes_in_advance
+                         else _STEPPED)
         self._awaiting_inputs = self.holds_outputs
         return running
 

@@ -19,7 +19,8 @@ from .biped import SOLVER_RANGES as BIPED_SOLVER_RANGES
 from .biped import STANDING_RANGES, BipedSimulator, standing_state
 from .biped_model import BIPED_RANGES, NS, BipedParams
 from .component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Component,
-                        ComponentError, ParameterError, boolean, integer, one_of, real, string)
+                        ComponentError, ParameterError, boolean, consecutive_slots, integer,
+                        one_of, real, string)
 from .contact import CONTACT_RANGES, ContactParams
 from .dc_motor import MOTOR_RANGES, DcMotorParams
 from .codes import LEGS, PHASE_FALLEN
@@ -30,7 +31,7 @@ from .params import (ALPHA0_RANGE, PAPER_SSLIP, SLOW_GAIT_START, SSLIP_RANGES, V
 from .sslip import SOLVER_RANGES as SSLIP_SOLVER_RANGES
 from .sslip import STANCE_LEG_RANGE, SslipSimulator
 from .sslip_kernel import OUTPUT_NAMES
-from .vsa import (E_EL1, E_EL2, E_PORT1, E_PORT2, PARAMETER_INFO, VsaKneeActuator, VsaParams,
+from .vsa import (PARAMETER_INFO, STEP_OUTPUTS as VSA_STEP_OUTPUTS, VsaKneeActuator, VsaParams,
                   lever_stiffness, pivot_for_stiffness)
 
 EVENT_TIME_DESCRIPTION = ("time of the last event the plant located inside its latest step "
@@ -286,6 +287,7 @@ class KneeActuatorComponent(Component):
                    "tau); mode 1 vsaUT-II lumped model (Sec. V, pivot and equilibrium "
                    "motors, parameters vsa_*)")
     default_stop_time = 10.0
+    publishes_in_advance = True
     variables = (
         real("zeta0", PARAMETER, "N.m/rad", "nominal knee stiffness zeta0 (zeta_i = zeta0 + u_i)",
              _I.zeta0, valid=IDEAL_ACTUATOR_RANGES["zeta0"]),
@@ -320,6 +322,7 @@ class KneeActuatorComponent(Component):
             self._vsa_params()
 
     def build(self):
+        self._step_outputs = np.empty(len(LEGS) * len(VSA_STEP_OUTPUTS))
         model = IdealKneeActuator if self["mode"] == MODE_IDEAL else VsaKneeActuator
         params = self._params() if self["mode"] == MODE_IDEAL else self._vsa_params()
         self.actuator = model(params, self._knees("zeta_cmd"), self._knees("beta_eq_cmd"))
@@ -363,13 +366,10 @@ class KneeActuatorComponent(Component):
         if v[_MODE] == MODE_IDEAL:
             v[_E_ACT_L], v[_E_ACT_R], v[_POWER_L], v[_POWER_R] = \
                 self.actuator.step_knees(h, *_KNEE_INPUTS(v))
-            return True
-        left, right = self.actuator.step_knees(h, *_KNEE_INPUTS(v))
-        spring_left, spring_right = left[E_PORT1] + left[E_PORT2], right[E_PORT1] + right[E_PORT2]
-        v[_E_ACT_L], v[_E_ACT_R] = spring_left, spring_right
-        v[_POWER_L], v[_POWER_R] = spring_left / h, spring_right / h
-        v[_POWER_STIFFNESS_L], v[_POWER_STIFFNESS_R] = left[E_EL1] / h, right[E_EL1] / h
-        v[_POWER_EQUILIBRIUM_L], v[_POWER_EQUILIBRIUM_R] = left[E_EL2] / h, right[E_EL2] / h
+            self.compute_outputs()
+        else:
+            v[_VSA_STEP_OUTPUTS] = self.actuator.step_outputs(self._step_outputs, h,
+                                                              *_KNEE_INPUTS(v)).tolist()
         return True
 
     def model_state(self):
@@ -425,8 +425,9 @@ _MODE, _ZETA_MIN, _ZETA_MAX = (KneeActuatorComponent.index[name]
 (_ZETA_L, _ZETA_R), (_BETA_EQ_L, _BETA_EQ_R) = _KNEE_SLOTS["zeta"], _KNEE_SLOTS["beta_eq"]
 (_PIVOT_L, _PIVOT_R), (_POWER_L, _POWER_R) = _KNEE_SLOTS["pivot"], _KNEE_SLOTS["power"]
 _E_ACT_L, _E_ACT_R = _KNEE_SLOTS["E_act"]
-_POWER_STIFFNESS_L, _POWER_STIFFNESS_R = _KNEE_SLOTS["power_stiffness"]
-_POWER_EQUILIBRIUM_L, _POWER_EQUILIBRIUM_R = _KNEE_SLOTS["power_equilibrium"]
+# the outputs of a vsaUT-II step, in the order the model writes them (both knees' in one run)
+_VSA_STEP_OUTPUTS = consecutive_slots(KneeActuatorComponent,
+                                      [f"{name}_{leg}" for leg in LEGS for name in VSA_STEP_OUTPUTS])
 # the inputs in the order of the actuators' step_knees, read in one call
 _KNEE_INPUTS = itemgetter(*(slot for prefix in ("zeta_cmd", "beta_eq_cmd", "beta", "dbeta")
                             for slot in _KNEE_SLOTS[prefix]))

@@ -429,6 +429,36 @@ def _advance_knees(constants, state, h: float, n: int,
     state[STATE_TIME] += h
 
 
+#: the values :meth:`VsaKneeActuator.step_outputs` writes for each knee, left knee first:
+#: actual stiffness, equilibrium angle, mean power into the spring over the step, energy
+#: into the spring, mean electrical powers of the pivot and equilibrium motors, pivot position
+STEP_OUTPUTS = ("zeta", "beta_eq", "power", "E_act", "power_stiffness", "power_equilibrium",
+                "pivot")
+
+
+@njit(cache=True)
+def _advance_knees_with_outputs(constants, state, h: float, n: int,
+                                zeta_cmd_left: float, zeta_cmd_right: float,
+                                beta_eq_cmd_left: float, beta_eq_cmd_right: float,
+                                beta_left: float, beta_right: float, dbeta_left: float,
+                                dbeta_right: float, out):
+    """:func:`_advance_knees`, then the :data:`STEP_OUTPUTS` of both knees into ``out``."""
+    _advance_knees(constants, state, h, n, zeta_cmd_left, zeta_cmd_right, beta_eq_cmd_left,
+                   beta_eq_cmd_right, beta_left, beta_right, dbeta_left, dbeta_right)
+    k0, length = float(constants[0]), float(constants[1])
+    for leg in range(2):
+        p = state[STATE_PIVOT + leg]
+        ratio = (length - p) / p
+        energies = STATE_STEP_ENERGIES + leg * N_ENERGIES
+        spring = state[energies + E_PORT1] + state[energies + E_PORT2]
+        j = leg * len(STEP_OUTPUTS)
+        out[j], out[j + 1] = k0 * ratio * ratio, state[STATE_BETA_EQ + leg]
+        out[j + 2], out[j + 3] = spring / h, spring
+        out[j + 4] = state[energies + E_EL1] / h
+        out[j + 5] = state[energies + E_EL2] / h
+        out[j + 6] = p
+
+
 # ---------------------------------------------------------------------- model
 class VsaKneeActuator:
     """vsaUT-II actuators of both knees (paper Sec. V; model in docs/vsa.md).
@@ -546,11 +576,22 @@ class VsaKneeActuator:
         floats go to the compiled kernel as they are). Returns the energies of the step,
         :attr:`step_energies` as floats: (left, right), each in the order of
         :data:`ENERGY_NAMES`."""
-        if not h > 0.0:
-            raise ValueError(f"step size must be > 0 s, got {h!r}")
-        n = max(1, math.ceil(h / self.params.substep - 1e-9))
-        _advance_knees(self._constants, self._state, h, n, zeta_cmd_left, zeta_cmd_right,
-                       beta_eq_cmd_left, beta_eq_cmd_right, beta_left, beta_right, dbeta_left,
-                       dbeta_right)
+        _advance_knees(self._constants, self._state, h, self._substeps(h), zeta_cmd_left,
+                       zeta_cmd_right, beta_eq_cmd_left, beta_eq_cmd_right, beta_left,
+                       beta_right, dbeta_left, dbeta_right)
         energies = self._state[STATE_STEP_ENERGIES:STATE_TIME].tolist()
         return energies[:N_ENERGIES], energies[N_ENERGIES:]
+
+    def step_outputs(self, out: np.ndarray, h: float, *knee_inputs: float) -> np.ndarray:
+        """:meth:`step_knees` (the same arguments after ``out``), writing the
+        :data:`STEP_OUTPUTS` of the left then the right knee into the float vector ``out``
+        (a step and its outputs in one kernel call); returns ``out``."""
+        _advance_knees_with_outputs(self._constants, self._state, h, self._substeps(h),
+                                    *knee_inputs, out)
+        return out
+
+    def _substeps(self, h: float) -> int:
+        """The number of RK4 sub-steps of a step h: ceil(h / substep)."""
+        if not h > 0.0:
+            raise ValueError(f"step size must be > 0 s, got {h!r}")
+        return max(1, math.ceil(h / self.params.substep - 1e-9))

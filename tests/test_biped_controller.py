@@ -2,6 +2,8 @@
 phase logic from contact sensors, hip-angle sign convention."""
 import math
 
+from dataclasses import astuple
+
 import numpy as np
 import pytest
 
@@ -188,6 +190,12 @@ def test_stiffness_law_on_stance_knee_only_and_bounds():
     assert out.zeta_left == out.zeta_right == pytest.approx(196.6) and out.u_left == 0.0
 
 
+def same_outputs(a, b) -> bool:
+    """Two lists of BipedControlOutput equal field by field, NaN equal to NaN."""
+    return np.array_equal(np.array([astuple(o) for o in a], float),
+                          np.array([astuple(o) for o in b], float), equal_nan=True)
+
+
 def test_copies_are_complete_and_independent():
     """The component updates a copy at every sample and keeps committed controllers for
     rollback: a copy's updates leave the original alone, so a kept controller restores the
@@ -203,11 +211,14 @@ def test_copies_are_complete_and_independent():
     outs = [twin.update(v) for v in walk]
     assert (twin.steps, twin.stance, twin.c_last) == (1, LEFT, 0.8)
     assert (c.steps, c.stance, c.c_last, c.phase) == (0, RIGHT, 0.3, PHASE_SS)
-    assert vars(copy.deepcopy(twin)) == vars(twin)
+    deep = copy.deepcopy(twin)
+    assert deep.state is not twin.state
+    assert np.array_equal(deep.state, twin.state, equal_nan=True)
     for _ in range(2):
         twin = copy.copy(kept)
-        assert vars(twin) == vars(kept)
-        assert [twin.update(v) for v in walk] == outs
+        assert twin.state is not kept.state
+        assert np.array_equal(twin.state, kept.state, equal_nan=True)
+        assert same_outputs([twin.update(v) for v in walk], outs)
 
 
 def biped_outputs(case):
