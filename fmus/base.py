@@ -104,6 +104,7 @@ class ComponentSlave(Fmi2Slave):
                                                     step_size=cls.default_step)
         self.component = cls()
         self.component.set_logger(self.log)
+        self._snapshot_before_step = None   # see _export_step
         for variable in cls.variables:
             self.register_variable(_fmi_variable(variable), nested=False)
 
@@ -161,8 +162,13 @@ class ComponentSlave(Fmi2Slave):
         self._apply(pending)
         return self.component.current_outputs()
 
-    def _export_step(self, pending, t: float, h: float) -> tuple:
+    def _export_step(self, pending, t: float, h: float, snapshot: bool) -> tuple:
+        """The step; with ``snapshot``, first the snapshot an fmi2GetFMUstate deferred to
+        this call, left in ``_snapshot_before_step`` (the library takes it from there, even
+        when the step fails)."""
         self._apply(pending)
+        if snapshot:
+            self._snapshot_before_step = self.component.get_state()
         running = self.do_step(t, h)
         return running, self.component.current_outputs()
 

@@ -133,16 +133,22 @@ OUTPUTS = ["zeta_left", "zeta_right", "beta_eq_left", "beta_eq_right",
            "power_left", "power_right", "E_act_left", "E_act_right"]
 
 
-def _drive(instance: Instance, t0: float, n_steps: int, h: float = 1e-3) -> np.ndarray:
-    """Step with time-varying inputs; return the outputs before each step and at the end."""
+def _set_inputs(instance: Instance, t: float) -> None:
+    instance.set(zeta_cmd_left=175.0 + 400.0 * math.sin(20.0 * t),
+                 zeta_cmd_right=175.0 - 150.0 * math.cos(13.0 * t),
+                 beta_eq_cmd_left=2.9 + 0.05 * math.sin(5.0 * t),
+                 beta_left=2.8 + 0.1 * math.sin(7.0 * t), dbeta_left=0.7 * math.cos(7.0 * t),
+                 beta_right=2.7 + 0.1 * math.cos(9.0 * t), dbeta_right=-0.9 * math.sin(9.0 * t))
+
+
+def _drive(instance: Instance, t0: float, n_steps: int, h: float = 1e-3,
+           first: int = 0) -> np.ndarray:
+    """Step with time-varying inputs (steps ``first`` to ``n_steps - 1`` from t0); return the
+    outputs before each step and at the end."""
     rows = []
-    for k in range(n_steps):
+    for k in range(first, n_steps):
         t = t0 + k * h
-        instance.set(zeta_cmd_left=175.0 + 400.0 * math.sin(20.0 * t),
-                     zeta_cmd_right=175.0 - 150.0 * math.cos(13.0 * t),
-                     beta_eq_cmd_left=2.9 + 0.05 * math.sin(5.0 * t),
-                     beta_left=2.8 + 0.1 * math.sin(7.0 * t), dbeta_left=0.7 * math.cos(7.0 * t),
-                     beta_right=2.7 + 0.1 * math.cos(9.0 * t), dbeta_right=-0.9 * math.sin(9.0 * t))
+        _set_inputs(instance, t)
         rows.append(instance.get_reals(OUTPUTS))
         instance.fmu.doStep(t, h)
     rows.append(instance.get_reals(OUTPUTS))
@@ -173,6 +179,46 @@ def test_serialized_state_restores_bit_identically(knee_actuator):
     knee_actuator.fmu.setFMUstate(restored)
     assert np.array_equal(first, _drive(knee_actuator, 0.03, 40))
 
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_a_state_is_the_instance_as_it_was_at_fmi2GetFMUstate(knee_actuator, fmu_dir, unzipped,
+                                                              mode):
+    """fmi2GetFMUstate copies the library's values at once and leaves the model's snapshot
+    to the next call into Python (the step itself, in a master's loop; docs/fmus.md): with
+    inputs set before it, a second state taken, outputs read, a state serialised before any
+    step and another freed untouched in between, each state restored continues exactly as
+    a run that took none."""
+    parameters = {"tau": 0.02} if mode == 0 else {"mode": 1}
+    straight = Instance(fmu_dir / "KneeActuator.fmu", unzipped["KneeActuator"], "straight")
+    try:
+        straight.initialize(**parameters)
+        _drive(straight, 0.0, 30)
+        expected = _drive(straight, 0.03, 20)
+    finally:
+        straight.close()
+    fmu = knee_actuator.fmu
+    knee_actuator.initialize(**parameters)
+    _drive(knee_actuator, 0.0, 30)
+    _set_inputs(knee_actuator, 0.03)              # pending in the library: part of the state
+    first = fmu.getFMUstate()
+    second = fmu.getFMUstate()                    # the first's snapshot is taken here
+    serialized = fmu.serializeFMUstate(second)    # before any step
+    assert knee_actuator.get_reals(OUTPUTS) == list(expected[0])
+    fmu.doStep(0.03, 1e-3)                        # takes the second's snapshot, then steps
+    fmu.freeFMUstate(fmu.getFMUstate())           # never needed: no snapshot is taken
+    third = fmu.getFMUstate()                     # its snapshot: at the next set, before it
+    ours = _drive(knee_actuator, 0.03, 20, first=1)
+    assert np.ptp(expected[:, 0]) > 1.0 and np.array_equal(ours, expected[1:])
+    fmu.setFMUstate(third)
+    assert np.array_equal(_drive(knee_actuator, 0.03, 20, first=1), expected[1:])
+    fmu.freeFMUstate(third)
+    for state in (first, second, fmu.deSerializeFMUstate(serialized)):
+        fmu.setFMUstate(state)
+        assert knee_actuator.get_reals(OUTPUTS) == list(expected[0])
+        fmu.doStep(0.03, 1e-3)
+        assert np.array_equal(_drive(knee_actuator, 0.03, 20, first=1), expected[1:])
+        fmu.freeFMUstate(state)
 
 # ---------------------------------------------------------------------- two FMUs
 def test_two_fmus_in_one_process_use_their_own_code(fmu_dir, unzipped):

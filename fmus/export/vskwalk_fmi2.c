@@ -70,6 +70,8 @@ typedef struct {
 enum { TYPE_REAL = 'r', TYPE_INTEGER = 'i', TYPE_BOOLEAN = 'b', TYPE_STRING = 's' };
 enum { SETTABLE_NOT = 0, SETTABLE_INPUT = 1, SETTABLE_PARAMETER = 2 };
 
+struct State;
+
 typedef struct {
     char *name;
     fmi2CallbackLogger logger;
@@ -96,10 +98,15 @@ typedef struct {
     int initialized;            /* after fmi2ExitInitializationMode: parameters are fixed */
     double time;                /* end of the last successful step */
     PyObject *strings;          /* keeps the last fmi2GetString results alive */
+    struct State *deferred;     /* the state whose snapshot the next Python call takes */
 } Instance;
 
-typedef struct {
-    PyObject *state;            /* the slave's snapshot */
+/* fmi2GetFMUstate copies the values here at once and defers the slave's snapshot to the
+ * next call into Python (the snapshot is then the same: nothing in Python has changed in
+ * between): fmi2DoStep takes it in the same call as the step, anything else first (see
+ * take_deferred). A state whose snapshot failed has none: setting it is an error. */
+typedef struct State {
+    PyObject *state;            /* the slave's snapshot (NULL while deferred) */
     double *reals;
     int *ints;
     int outputs_fresh, terminated;
@@ -298,14 +305,20 @@ static PyObject *take_pending(Instance *ins)
     return pending;
 }
 
-/* Call a slave method with the pending values first, then args (GIL held). New reference. */
-static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObject *b)
+static int take_deferred(Instance *ins);
+
+/* Call a slave method with the pending values first, then args (GIL held), after taking a
+ * deferred snapshot. New reference. */
+static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObject *b,
+                            PyObject *c)
 {
+    if (take_deferred(ins) < 0)
+        return NULL;
     PyObject *pending = take_pending(ins);
     if (pending == NULL)
         return NULL;
-    /* a NULL a (or b) ends the argument list */
-    PyObject *result = PyObject_CallFunctionObjArgs(method, pending, a, b, NULL);
+    /* a NULL a (or b, c) ends the argument list */
+    PyObject *result = PyObject_CallFunctionObjArgs(method, pending, a, b, c, NULL);
     Py_DECREF(pending);
     PyObject *type, *value, *traceback;
     PyErr_Fetch(&type, &value, &traceback);   /* the queue is read with no exception set */
@@ -314,10 +327,37 @@ static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObje
     return result;
 }
 
+/* Take the snapshot of the deferred state, if any (GIL held): the pending values go to
+ * Python with it, as they would have at fmi2GetFMUstate. -1 with a Python exception set
+ * (the state then has no snapshot). */
+static int take_deferred(Instance *ins)
+{
+    struct State *state = ins->deferred;
+    if (state == NULL)
+        return 0;
+    ins->deferred = NULL;
+    PyObject *snapshot = call_slave(ins, ins->m_get_state, NULL, NULL, NULL);
+    if (snapshot == NULL)
+        return -1;
+    replace_reference(&state->state, snapshot);
+    return 0;
+}
+
+/* take_deferred for a function called without the GIL. */
+static fmi2Status settle_deferred(Instance *ins, const char *function)
+{
+    if (ins->deferred == NULL)
+        return fmi2OK;
+    PyGILState_STATE gil = PyGILState_Ensure();
+    fmi2Status status = take_deferred(ins) < 0 ? python_failure(ins, function) : fmi2OK;
+    PyGILState_Release(gil);
+    return status;
+}
+
 /* Bring the outputs here up to date (GIL held); -1 with a Python exception set. */
 static int refresh_outputs(Instance *ins)
 {
-    PyObject *outputs = call_slave(ins, ins->m_values, NULL, NULL);
+    PyObject *outputs = call_slave(ins, ins->m_values, NULL, NULL, NULL);
     if (outputs == NULL)
         return -1;
     int ok = store_outputs(ins, outputs);
@@ -466,6 +506,7 @@ static void free_instance(Instance *ins)
 {
     if (ins == NULL)
         return;
+    ins->deferred = NULL;   /* a state deferred until now keeps no snapshot */
     if (Py_IsInitialized()) {
         PyGILState_STATE gil = PyGILState_Ensure();
         PyObject **refs[] = {&ins->m_values, &ins->m_step, &ins->m_get_state, &ins->m_set_state,
@@ -588,7 +629,7 @@ static fmi2Status simple_call(Instance *ins, PyObject *method, PyObject *a, PyOb
                               const char *function)
 {
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *result = call_slave(ins, method, a, b);
+    PyObject *result = call_slave(ins, method, a, b, NULL);
     fmi2Status status = fmi2OK;
     if (result == NULL)
         status = python_failure(ins, function);
@@ -631,7 +672,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *ins = (Instance *)c;
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *values = call_slave(ins, ins->m_exit, NULL, NULL);
+    PyObject *values = call_slave(ins, ins->m_exit, NULL, NULL, NULL);
     fmi2Status status = fmi2OK;
     if (values == NULL || store_all(ins, values) < 0) {
         status = python_failure(ins, "fmi2ExitInitializationMode");
@@ -654,10 +695,11 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c)
 {
     Instance *ins = (Instance *)c;
     PyGILState_STATE gil = PyGILState_Ensure();
+    int deferred_ok = take_deferred(ins);   /* a state taken before stays restorable */
     for (Py_ssize_t k = 0; k < ins->n_pending; k++)
         ins->is_pending[ins->pending[k]] = 0;
     ins->n_pending = 0;     /* values set before a reset are dropped with the instance */
-    PyObject *values = call_slave(ins, ins->m_reset, NULL, NULL);
+    PyObject *values = deferred_ok < 0 ? NULL : call_slave(ins, ins->m_reset, NULL, NULL, NULL);
     fmi2Status status = fmi2OK;
     if (values == NULL || store_all(ins, values) < 0)
         status = python_failure(ins, "fmi2Reset");
@@ -760,7 +802,7 @@ static fmi2Status refused_set(Instance *ins, fmi2ValueReference vr, PyObject *va
 {
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *index = PyLong_FromUnsignedLong(vr);
-    PyObject *result = index && value ? call_slave(ins, ins->m_set, index, value) : NULL;
+    PyObject *result = index && value ? call_slave(ins, ins->m_set, index, value, NULL) : NULL;
     fmi2Status status = result == NULL ? python_failure(ins, function) : fmi2OK;
     Py_XDECREF(result);
     Py_XDECREF(index);
@@ -790,6 +832,8 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
 {
     Instance *ins = (Instance *)c;
     fmi2Status status = check_references(ins, vr, nvr, TYPE_REAL, "fmi2SetReal");
+    if (status == fmi2OK)
+        status = settle_deferred(ins, "fmi2SetReal");   /* the state is before this set */
     if (status != fmi2OK)
         return status;
     for (size_t k = 0; k < nvr; k++) {
@@ -811,6 +855,8 @@ static fmi2Status set_ints(Instance *ins, const fmi2ValueReference vr[], size_t 
                            const int value[], char type, const char *function)
 {
     fmi2Status status = check_references(ins, vr, nvr, type, function);
+    if (status == fmi2OK)
+        status = settle_deferred(ins, function);   /* the state is before this set */
     if (status != fmi2OK)
         return status;
     for (size_t k = 0; k < nvr; k++) {
@@ -866,7 +912,8 @@ EXPORT fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], 
         return status;
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *indices = reference_tuple(vr, nvr);
-    PyObject *strings = indices ? call_slave(ins, ins->m_get_strings, indices, NULL) : NULL;
+    PyObject *strings = indices ? call_slave(ins, ins->m_get_strings, indices, NULL, NULL)
+                                : NULL;
     Py_XDECREF(indices);
     if (strings != NULL && (!PyTuple_Check(strings) || PyTuple_Size(strings) != (Py_ssize_t)nvr)) {
         PyErr_SetString(PyExc_TypeError, "the slave returned no tuple of strings");
@@ -919,6 +966,23 @@ EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], 
 }
 
 /* ---- stepping ---------------------------------------------------------------------------- */
+/* The snapshot _export_step took before stepping (its attribute _snapshot_before_step) into
+ * the deferred state (GIL held; a pending exception is kept). */
+static void adopt_step_snapshot(Instance *ins, struct State *state)
+{
+    PyObject *type, *value, *traceback;
+    PyErr_Fetch(&type, &value, &traceback);
+    PyObject *snapshot = PyObject_GetAttrString(ins->slave, "_snapshot_before_step");
+    if (snapshot != NULL && snapshot != Py_None)
+        replace_reference(&state->state, snapshot);
+    else
+        Py_XDECREF(snapshot);
+    PyErr_Clear();
+    if (PyObject_SetAttrString(ins->slave, "_snapshot_before_step", Py_None) < 0)
+        PyErr_Clear();
+    PyErr_Restore(type, value, traceback);
+}
+
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                              fmi2Real communicationStepSize,
                              fmi2Boolean noSetFMUStatePriorToCurrentPoint)
@@ -930,11 +994,16 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
         return fmi2Error;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
+    struct State *deferred = ins->deferred;   /* its snapshot is taken in the step's call */
+    ins->deferred = NULL;
     PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
-    PyObject *result = t && h ? call_slave(ins, ins->m_step, t, h) : NULL;
+    PyObject *result = t && h ? call_slave(ins, ins->m_step, t, h,
+                                           deferred ? Py_True : Py_False) : NULL;
     Py_XDECREF(t);
     Py_XDECREF(h);
+    if (deferred != NULL)
+        adopt_step_snapshot(ins, deferred);
     fmi2Status status = fmi2OK;
     /* (running, outputs): running False is the model's own end (a fall): the step is done,
      * the outputs are its last values, and the FMU reports Terminated */
@@ -1041,30 +1110,35 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
             return fmi2Error;
         }
     }
-    PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *snapshot = call_slave(ins, ins->m_get_state, NULL, NULL);
-    fmi2Status status = fmi2OK;
-    if (snapshot == NULL) {
-        status = python_failure(ins, "fmi2GetFMUstate");
-        if (*FMUstate == NULL)
-            free_state(state);
-    } else {
-        replace_reference(&state->state, snapshot);
-        memcpy(state->reals, ins->reals, ins->n * sizeof(double));
-        memcpy(state->ints, ins->ints, ins->n * sizeof(int));
-        state->outputs_fresh = ins->outputs_fresh;
-        state->terminated = ins->terminated;
-        state->time = ins->time;
-        *FMUstate = state;
+    /* one deferred state at a time; a state given is overwritten */
+    if ((ins->deferred != NULL && ins->deferred != state) || state->state != NULL) {
+        PyGILState_STATE gil = PyGILState_Ensure();
+        int failed = ins->deferred != state && take_deferred(ins) < 0;
+        fmi2Status status = failed ? python_failure(ins, "fmi2GetFMUstate") : fmi2OK;
+        Py_CLEAR(state->state);
+        PyGILState_Release(gil);
+        if (failed) {
+            if (*FMUstate == NULL)
+                free_state(state);
+            return status;
+        }
     }
-    PyGILState_Release(gil);
-    return status;
+    ins->deferred = state;
+    memcpy(state->reals, ins->reals, ins->n * sizeof(double));
+    memcpy(state->ints, ins->ints, ins->n * sizeof(int));
+    state->outputs_fresh = ins->outputs_fresh;
+    state->terminated = ins->terminated;
+    state->time = ins->time;
+    *FMUstate = state;
+    return fmi2OK;
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 {
     Instance *ins = (Instance *)c;
     State *state = (State *)FMUstate;
+    if (settle_deferred(ins, "fmi2SetFMUstate") != fmi2OK)
+        return fmi2Error;
     if (state == NULL || state->state == NULL) {
         log_format(ins, fmi2Error, "fmi2SetFMUstate: no FMU state");
         return fmi2Error;
@@ -1073,7 +1147,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     for (Py_ssize_t k = 0; k < ins->n_pending; k++)
         ins->is_pending[ins->pending[k]] = 0;
     ins->n_pending = 0;     /* values set since are overwritten by the state */
-    PyObject *result = call_slave(ins, ins->m_set_state, state->state, NULL);
+    PyObject *result = call_slave(ins, ins->m_set_state, state->state, NULL, NULL);
     fmi2Status status = fmi2OK;
     if (result == NULL) {
         status = python_failure(ins, "fmi2SetFMUstate");
@@ -1092,10 +1166,11 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
-    (void)c;
     if (FMUstate == NULL || *FMUstate == NULL)
         return fmi2OK;
     State *state = (State *)*FMUstate;
+    if (c != NULL && ((Instance *)c)->deferred == state)
+        ((Instance *)c)->deferred = NULL;   /* its snapshot is never needed */
     if (Py_IsInitialized()) {
         PyGILState_STATE gil = PyGILState_Ensure();
         Py_CLEAR(state->state);
@@ -1129,6 +1204,8 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUst
 {
     Instance *ins = (Instance *)c;
     State *state = (State *)FMUstate;
+    if (state != NULL && settle_deferred(ins, "fmi2SerializedFMUstateSize") != fmi2OK)
+        return fmi2Error;
     if (state == NULL || state->state == NULL) {
         log_format(ins, fmi2Error, "fmi2SerializedFMUstateSize: no FMU state");
         return fmi2Error;
@@ -1150,6 +1227,8 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
 {
     Instance *ins = (Instance *)c;
     State *state = (State *)FMUstate;
+    if (state != NULL && settle_deferred(ins, "fmi2SerializeFMUstate") != fmi2OK)
+        return fmi2Error;
     if (state == NULL || state->state == NULL) {
         log_format(ins, fmi2Error, "fmi2SerializeFMUstate: no FMU state");
         return fmi2Error;
@@ -1230,6 +1309,8 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
         free_state(state);
     } else if (*FMUstate != NULL) {      /* a state given: overwritten in place */
         State *old = (State *)*FMUstate;
+        if (ins->deferred == old)
+            ins->deferred = NULL;
         replace_reference(&old->state, state->state);
         memcpy(old->reals, state->reals, ins->n * sizeof(double));
         memcpy(old->ints, state->ints, ins->n * sizeof(int));
