@@ -9,8 +9,10 @@ knees from a passive reference), all on the 1 ms grid with events located:
 * per FMU and step: a bare fmpy loop over the same FMUs (setReal/Integer/Boolean of the
   connected inputs, fmi2GetFMUstate, fmi2DoStep, fmi2Get* of every output read back as the
   master reads it (array.tolist), fmi2FreeFMUstate - what the master asks of the FMUs,
-  without its exchange or event location), and the
-  master above it (co-simulation wall time minus the bare loop's, per FMU and step);
+  without its exchange or event location), calling the library's functions as the master
+  does (fmpy's ctypes functions; also printed: through fmpy's FMU2Slave methods, which add
+  a Python status check to each call), and the master above it (co-simulation wall time
+  minus the bare loop's, per FMU and step);
 * event-location iterations per event (median, max) from the event log.
 
 Warm caches: FMUs built (fmus.build.cached_fmus), kernels compiled, before any timing; each
@@ -42,9 +44,12 @@ QUICK = "--quick" in sys.argv
 SCALE = 0.1 if QUICK else 1.0
 
 
-def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
+def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> float:
     """Wall seconds of the least a host must do per step for ``system``'s FMUs (see the
-    module docstring); inputs are fed from the outputs just read, Gauss-Seidel."""
+    module docstring); inputs are fed from the outputs just read, Gauss-Seidel. The FMI
+    functions are called as the master calls them, straight through the library's ctypes
+    functions fmpy loaded; ``wrapped``: through fmpy's FMU2Slave methods instead (each adds
+    its status check in Python)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2FMUstate, fmi2ValueReference
     from orchestration.fmi import CTYPES
@@ -57,6 +62,7 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
                         instanceName=component.name)
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
+        call = (lambda name, fmu=fmu: getattr(fmu, name)) if wrapped else fmu._functions.get
         variables = {v.name: v for v in md.modelVariables}
         for name, value in component.parameters.items():
             setter = {"Real": fmu.setReal, "Integer": fmu.setInteger,
@@ -71,48 +77,50 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float) -> float:
             if outs:
                 memory = array.array("d" if fmi_type == "Real" else "i",
                                      bytes(ctypes.sizeof(element) * len(outs)))
-                reads.append((getattr(fmu, getter), (fmi2ValueReference * len(outs))(
+                reads.append((call(getter), (fmi2ValueReference * len(outs))(
                     *[v.valueReference for v in outs]), len(outs),
                     (element * len(outs)).from_buffer(memory), memory,
                     [f"{component.name}.{v.name}" for v in outs]))
-        instances[component.name] = (fmu, variables, reads)
+        instances[component.name] = (fmu, variables, reads, call)
     feeds = {name: [] for name in instances}
     for c in system.connections:
         feeds[c.target_instance].append(c)
     writes = {}
-    for name, (fmu, variables, _) in instances.items():
+    for name, (fmu, variables, _, call) in instances.items():
         groups = []
         for fmi_type, (element, _, setter) in CTYPES.items():
             links = [c for c in feeds[name] if variables[c.target_variable].type == fmi_type]
             if links:
-                groups.append((getattr(fmu, setter), (fmi2ValueReference * len(links))(
+                groups.append((call(setter), (fmi2ValueReference * len(links))(
                     *[variables[c.target_variable].valueReference for c in links]), len(links),
                     (element * len(links))(), [c.source for c in links]))
         writes[name] = groups
     latest = {}
-    for fmu, _, reads in instances.values():
+    for fmu, _, reads, _ in instances.values():
         for getter, vrs, n, buffer, memory, names in reads:
             getter(fmu.component, vrs, n, buffer)
             latest.update(zip(names, memory.tolist()))
-    order = [(instances[n][0], writes[n], instances[n][2], n) for n in system.ordering]
+    state_calls = ("fmi2GetFMUstate", "fmi2DoStep", "fmi2FreeFMUstate")
+    order = [(instances[n][0].component, writes[n], instances[n][2],
+              *(instances[n][3](f) for f in state_calls)) for n in system.ordering]
     steps = round(stop_time / system.step)
     h = system.step
     start = time.perf_counter()
     for k in range(steps):
         t = k * h
-        for fmu, groups, reads, name in order:
+        for handle, groups, reads, get_state, do_step, free_state in order:
             for setter, vrs, n, buffer, sources in groups:
                 buffer[:] = [latest[s] for s in sources]
-                setter(fmu.component, vrs, n, buffer)
+                setter(handle, vrs, n, buffer)
             state = fmi2FMUstate()
-            fmu.fmi2GetFMUstate(fmu.component, ctypes.byref(state))
-            fmu.fmi2DoStep(fmu.component, t, h, 0)
+            get_state(handle, ctypes.byref(state))
+            do_step(handle, t, h, 0)
             for getter, vrs, n, buffer, memory, names in reads:
-                getter(fmu.component, vrs, n, buffer)
+                getter(handle, vrs, n, buffer)
                 latest.update(zip(names, memory.tolist()))
-            fmu.fmi2FreeFMUstate(fmu.component, ctypes.byref(state))
+            free_state(handle, ctypes.byref(state))
     elapsed = time.perf_counter() - start
-    for fmu, _, _ in instances.values():
+    for fmu, _, _, _ in instances.values():
         fmu.terminate()
         fmu.fmi2FreeInstance(fmu.component)   # the library stays loaded (see orchestration/fmi.py)
     return elapsed
@@ -141,6 +149,8 @@ def report(name, stop_time, system, fmu_dir, t_local, local, t_cosim, cosim, t_f
     n_fmus = len(system.components)
     steps = round(stop_time / system.step)
     t_bare = min(bare_fmpy_loop(system, fmu_dir, stop_time) for _ in range(RUNS))
+    t_wrapped = min(bare_fmpy_loop(system, fmu_dir, stop_time, wrapped=True)
+                    for _ in range(RUNS))
     print(f"\n{name} ({stop_time:g} s simulated, {n_fmus} FMUs, h = {system.step * 1e3:g} ms)")
     if t_floor is not None:
         print(f"  compiled floor      {t_floor:8.3f} s   {stop_time / t_floor:8.1f}x real time")
@@ -150,8 +160,9 @@ def report(name, stop_time, system, fmu_dir, t_local, local, t_cosim, cosim, t_f
           f"({cosim.stop_reason})")
     print(f"  co-simulation / monolithic {t_cosim / t_local:.2f}")
     per = 1e6 / (steps * n_fmus)
-    print(f"  per FMU and step: bare fmpy loop {t_bare * per:.1f} us, master above it "
-          f"{(t_cosim - t_bare) * per:.1f} us (co-simulation {t_cosim * per:.1f} us)")
+    print(f"  per FMU and step: bare fmpy loop {t_bare * per:.1f} us ({t_wrapped * per:.1f} us "
+          f"through fmpy's FMU2Slave methods), master above it {(t_cosim - t_bare) * per:.1f} "
+          f"us (co-simulation {t_cosim * per:.1f} us)")
     print(f"  events: co-simulation {iterations(cosim)}; monolithic {iterations(local)}")
     same = (local.data.dtype == cosim.data.dtype
             and local.data.tobytes() == cosim.data.tobytes())

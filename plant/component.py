@@ -186,13 +186,15 @@ def _deps(depends_on):
     return None if depends_on is None else tuple(depends_on)
 
 
-def _tuple_getter(indices: tuple[int, ...]):
+def tuple_getter(indices: tuple[int, ...]):
     """``values -> tuple(values[i] for i in indices)`` in one C call (itemgetter of a single
     index gives the bare value, of none is an error)."""
     if not indices:
         return lambda values: ()
     if len(indices) == 1:
         return lambda values, i=indices[0]: (values[i],)
+    if list(indices) == list(range(indices[0], indices[-1] + 1)):   # one slice is faster
+        return lambda values, run=slice(indices[0], indices[-1] + 1): tuple(values[run])
     return itemgetter(*indices)
 
 
@@ -240,10 +242,10 @@ class Component:
         cls._ranged = tuple((i, v) for i, v in enumerate(cls.variables) if v.valid is not None)
         cls.output_indices = tuple(i for i, v in enumerate(cls.variables)
                                    if v.causality == OUTPUT)
-        cls._output_values = staticmethod(_tuple_getter(cls.output_indices))
+        cls._output_values = staticmethod(tuple_getter(cls.output_indices))
         cls._real_input_indices = tuple(i for i, v in enumerate(cls.variables)
                                         if v.causality == INPUT and v.type == REAL)
-        cls._real_inputs = staticmethod(_tuple_getter(cls._real_input_indices))
+        cls._real_inputs = staticmethod(tuple_getter(cls._real_input_indices))
 
     def __init__(self):
         self.values: list = [_PLACEHOLDER[v.type] if v.start is None else v.start

@@ -20,7 +20,7 @@ from .biped import STANDING_RANGES, BipedSimulator, standing_state
 from .biped_model import BIPED_RANGES, NS, BipedParams
 from .component import (BOOLEAN, INPUT, INTEGER, OUTPUT, PARAMETER, REAL, Component,
                         ComponentError, ParameterError, boolean, consecutive_slots, integer,
-                        one_of, real, string)
+                        one_of, real, string, tuple_getter)
 from .contact import CONTACT_RANGES, ContactParams
 from .dc_motor import MOTOR_RANGES, DcMotorParams
 from .codes import LEGS, PHASE_FALLEN
@@ -185,8 +185,9 @@ class OutputMap:
     """Where a model's output array (one float per output, in the order ``table``) goes in a
     component's values, converted to each output's declared type.
 
-    ``slots`` holds the (value index, array index) pairs per type; :meth:`publish` copies
-    each run of consecutive pairs with one slice assignment."""
+    ``slots`` holds the (value index, array index) pairs per type; :meth:`publish` picks the
+    array's values in value order with one itemgetter and writes them with one slice
+    assignment where they fill consecutive values."""
 
     def __init__(self, component: type[Component], table, feedthrough_only: bool = False):
         table = list(table)
@@ -197,30 +198,25 @@ class OutputMap:
                                       and (v.depends_on is None or v.depends_on
                                            or not feedthrough_only))
                       for fmi_type in (REAL, INTEGER, BOOLEAN)}
-        self._real_runs = _runs(self.slots[REAL])
+        pairs = sorted(pair for slots in self.slots.values() for pair in slots)
+        self._targets = tuple(i for i, _ in pairs)
+        self._pick = tuple_getter(tuple(j for _, j in pairs))
+        consecutive = list(self._targets) == list(range(pairs[0][0], pairs[-1][0] + 1))
+        self._block = slice(pairs[0][0], pairs[-1][0] + 1) if consecutive else None
         # bool(v) of a float is v != 0.0
-        self._converted_runs = tuple((convert, *run) for fmi_type, convert in
-                                     ((INTEGER, int), (BOOLEAN, bool))
-                                     for run in _runs(self.slots[fmi_type]))
+        self._conversions = tuple((i, convert) for fmi_type, convert in ((INTEGER, int),
+                                                                         (BOOLEAN, bool))
+                                  for i, _ in self.slots[fmi_type])
 
     def publish(self, store: list, array) -> None:
-        values = array.tolist()
-        for to, of in self._real_runs:
-            store[to] = values[of]
-        for convert, to, of in self._converted_runs:
-            store[to] = map(convert, values[of])
-
-
-def _runs(slots) -> tuple[tuple[slice, slice], ...]:
-    """The (value index, array index) pairs ``slots`` as runs of pairs consecutive in both:
-    (slice of the values, slice of the array) each."""
-    runs = []   # [first value index, end, first array index, end]
-    for i, j in slots:
-        if runs and runs[-1][1] == i and runs[-1][3] == j:
-            runs[-1][1], runs[-1][3] = i + 1, j + 1
+        picked = self._pick(array.tolist())
+        if self._block is not None:
+            store[self._block] = picked
         else:
-            runs.append([i, i + 1, j, j + 1])
-    return tuple((slice(a, b), slice(c, d)) for a, b, c, d in runs)
+            for i, value in zip(self._targets, picked):
+                store[i] = value
+        for i, convert in self._conversions:
+            store[i] = convert(store[i])
 
 
 _SSLIP_OUTPUTS = OutputMap(SslipPlantComponent, OUTPUT_NAMES)
