@@ -187,9 +187,11 @@ class ComponentSlave(Fmi2Slave):
         self._apply(pending)
 
     def _export_exit_initialization(self, pending) -> tuple:
+        """(every value, whether setting an input can change an output from now on: if not,
+        the library keeps serving the outputs it holds after a set)."""
         self._apply(pending)
         self.exit_initialization_mode()
-        return tuple(self.component.values)
+        return tuple(self.component.values), self.component.has_feedthrough()
 
     def _export_terminate(self, pending) -> None:
         self._apply(pending)

@@ -11,10 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 
 from controller.components import BipedControllerComponent, StiffnessControllerComponent
-from plant.component import OUTPUT, STRING, Component, ComponentError, ParameterError
+from plant.component import (OUTPUT, STRING, Component, ComponentError, ParameterError,
+                             tuple_getter)
 from plant.components import BipedPlantComponent, KneeActuatorComponent, SslipPlantComponent
 
-from .protocol import InstanceError, Terminated, store, value_slots
+from .protocol import InstanceError, Terminated
 
 #: model name (= FMU file stem) -> component class
 COMPONENTS: dict[str, type[Component]] = {cls.model_name: cls for cls in (
@@ -87,7 +88,6 @@ class LocalInstance:
         self.holds_outputs = component_class.holds_outputs
         self.component.set_logger(lambda message: self.log.append(f"[OK] log: {message}"))
         self._variables = {v.name: (i, v) for i, v in enumerate(component_class.variables)}
-        self._readers: list = []
         self._input_groups: list = []
 
     def output_table(self) -> list[tuple[str, str]]:
@@ -100,28 +100,22 @@ class LocalInstance:
                 if v.causality == OUTPUT and (v.depends_on is None or v.depends_on)}
 
     def select_outputs(self, names: list[str], feedthrough: list[str]) -> None:
-        """:meth:`read_outputs` reads ``names`` into ``values`` in this order;
-        :meth:`read_feedthrough` only the ``feedthrough`` ones among them."""
-        self._readers = self._readers_for(names, names)
-        self._feedthrough_readers = self._readers_for([n for n in names if n in feedthrough],
-                                                      names)
+        """:meth:`read_outputs` reads ``names`` into ``values`` in this order, in one pick
+        from the component's values; :meth:`read_feedthrough` reads them again where one of
+        ``feedthrough`` is among them (the others are in the component as read last)."""
+        self._pick = tuple_getter(tuple(self._variables[n][0] for n in names))
+        self._reads_feedthrough = any(n in feedthrough for n in names)
         self.values = [0] * len(names)
-
-    def _readers_for(self, subset: list[str], names: list[str]) -> list:
-        """Per FMI type: (component indices, type, positions in ``names``) of ``subset``."""
-        readers = []
-        for fmi_type in {self._variables[n][1].type: None for n in subset}:
-            group = [n for n in subset if self._variables[n][1].type == fmi_type]
-            readers.append((tuple(self._variables[n][0] for n in group), fmi_type,
-                            value_slots([names.index(n) for n in group])))
-        return readers
 
     def connect_inputs(self, links: list) -> None:
         self._input_groups = []
         for fmi_type in {self._variables[link[0]][1].type: None for link in links}:
             group = [link for link in links if self._variables[link[0]][1].type == fmi_type]
-            self._input_groups.append((tuple(self._variables[n][0] for n, _, _ in group),
-                                       fmi_type, [(source, i) for _, source, i in group]))
+            indices = tuple(self._variables[n][0] for n, _, _ in group)
+            if not self.component._settable[fmi_type].issuperset(indices):
+                raise InstanceError(f"{self.name}: inputs {[n for n, _, _ in group]} are not "
+                                    f"all settable inputs of type {fmi_type}")
+            self._input_groups.append((indices, [(source, i) for _, source, i in group]))
         self._pulled = [None] * len(self._input_groups)
 
     @property
@@ -143,31 +137,29 @@ class LocalInstance:
         self.initialized = True
 
     def read_outputs(self) -> None:
-        self.values = self._read(self._readers, [0] * len(self.values))
+        self.values = self._read()
 
     def read_feedthrough(self) -> None:
-        if self._feedthrough_readers:
-            self.values = self._read(self._feedthrough_readers, list(self.values))
+        if self._reads_feedthrough:
+            self.values = self._read()
 
-    def _read(self, readers, values: list) -> list:
-        get = self.component.get
+    def _read(self) -> list:
         try:
-            for indices, fmi_type, slots in readers:
-                store(values, slots, get(indices, fmi_type))
+            self.component.current_outputs()     # brings them up to date
         except Exception as error:
             raise self._failure("get", error) from error
-        return values
+        return list(self._pick(self.component.values))
 
     def pull_inputs(self, new_point: bool = True) -> bool:
         """As FmiInstance.pull_inputs."""
-        set_values = self.component.set
-        unset = new_point and self.holds_outputs
+        set_values = self.component.store_inputs   # checked in connect_inputs; the types
+        unset = new_point and self.holds_outputs   # are the sources' (system.check_variables)
         changed = False
         try:
-            for k, (indices, fmi_type, sources) in enumerate(self._input_groups):
+            for k, (indices, sources) in enumerate(self._input_groups):
                 values = [source.values[i] for source, i in sources]
                 if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
-                    set_values(indices, values, fmi_type)
+                    set_values(indices, values)
                     self._pulled[k] = values
                     unset, changed = False, True
         except Exception as error:

@@ -246,6 +246,8 @@ class Component:
         cls._real_input_indices = tuple(i for i, v in enumerate(cls.variables)
                                         if v.causality == INPUT and v.type == REAL)
         cls._real_inputs = staticmethod(tuple_getter(cls._real_input_indices))
+        cls._declares_feedthrough = any(v.causality == OUTPUT and v.depends_on != ()
+                                        for v in cls.variables)
 
     def __init__(self):
         self.values: list = [_PLACEHOLDER[v.type] if v.start is None else v.start
@@ -383,6 +385,13 @@ class Component:
         """ParameterError for the first parameter outside its declared :class:`Range`."""
         for i, variable in self._ranged:
             variable.valid.check(variable.name, self.values[i])
+
+    def has_feedthrough(self) -> bool:
+        """Whether setting an input can change an output of the model as built (after
+        :meth:`initialize`): by default where an output declares a direct dependency
+        (``depends_on`` None or not empty); a component whose parameters turn its
+        feedthrough off says so."""
+        return self._declares_feedthrough
 
     # ------------------------------------------------------------------ hooks
     def validate(self) -> None:

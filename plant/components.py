@@ -349,13 +349,16 @@ class KneeActuatorComponent(Component):
             self._publish("zeta", self.actuator.zeta.tolist())
             self._publish("beta_eq", self.actuator.beta_eq.tolist())
 
-    def compute_feedthrough(self):
+    def has_feedthrough(self) -> bool:
         """Only the ideal actuator without lag feeds its commands through: otherwise every
-        output is a function of the actuator's state, which the inputs do not change, so the
-        values computed since the last step (or restored with them) stand."""
-        v = self.values
-        if v[_MODE] == MODE_IDEAL and self.actuator.params.tau == 0.0:
-            self._feed_commands_through(v)
+        output is a function of the actuator's state, which the inputs do not change."""
+        return self.values[_MODE] == MODE_IDEAL and self.actuator.params.tau == 0.0
+
+    def compute_feedthrough(self):
+        """The commands through where :meth:`has_feedthrough`; otherwise the values
+        computed since the last step (or restored with them) stand."""
+        if self.has_feedthrough():
+            self._feed_commands_through(self.values)
 
     def advance(self, t, h):
         v = self.values

@@ -133,12 +133,16 @@ OUTPUTS = ["zeta_left", "zeta_right", "beta_eq_left", "beta_eq_right",
            "power_left", "power_right", "E_act_left", "E_act_right"]
 
 
+def _inputs(t: float) -> dict:
+    return dict(zeta_cmd_left=175.0 + 400.0 * math.sin(20.0 * t),
+                zeta_cmd_right=175.0 - 150.0 * math.cos(13.0 * t),
+                beta_eq_cmd_left=2.9 + 0.05 * math.sin(5.0 * t),
+                beta_left=2.8 + 0.1 * math.sin(7.0 * t), dbeta_left=0.7 * math.cos(7.0 * t),
+                beta_right=2.7 + 0.1 * math.cos(9.0 * t), dbeta_right=-0.9 * math.sin(9.0 * t))
+
+
 def _set_inputs(instance: Instance, t: float) -> None:
-    instance.set(zeta_cmd_left=175.0 + 400.0 * math.sin(20.0 * t),
-                 zeta_cmd_right=175.0 - 150.0 * math.cos(13.0 * t),
-                 beta_eq_cmd_left=2.9 + 0.05 * math.sin(5.0 * t),
-                 beta_left=2.8 + 0.1 * math.sin(7.0 * t), dbeta_left=0.7 * math.cos(7.0 * t),
-                 beta_right=2.7 + 0.1 * math.cos(9.0 * t), dbeta_right=-0.9 * math.sin(9.0 * t))
+    instance.set(**_inputs(t))
 
 
 def _drive(instance: Instance, t0: float, n_steps: int, h: float = 1e-3,
@@ -219,6 +223,31 @@ def test_a_state_is_the_instance_as_it_was_at_fmi2GetFMUstate(knee_actuator, fmu
         fmu.doStep(0.03, 1e-3)
         assert np.array_equal(_drive(knee_actuator, 0.03, 20, first=1), expected[1:])
         fmu.freeFMUstate(state)
+
+
+@pytest.mark.parametrize("parameters", [{}, {"tau": 0.02}, {"mode": 1}])
+def test_outputs_read_after_a_set_are_the_models_own(knee_actuator, parameters):
+    """After an input set the library asks the model for its outputs again only where the
+    model as built feeds inputs through (the ideal actuator without lag); otherwise it
+    serves the outputs it holds. Either way they are the component's own, run in process."""
+    from plant.components import KneeActuatorComponent
+    component = KneeActuatorComponent()
+    for name, value in parameters.items():
+        index = component.index[name]
+        component.set((index,), (value,), component.variables[index].type)
+    component.setup(0.0)
+    component.initialize()
+    knee_actuator.initialize(**parameters)
+    assert component.has_feedthrough() == (parameters == {})
+    outputs = [component.index[name] for name in OUTPUTS]
+    for k in range(20):
+        t = k * 1e-3
+        for name, value in _inputs(t).items():
+            component.set((component.index[name],), (value,))
+        _set_inputs(knee_actuator, t)
+        assert knee_actuator.get_reals(OUTPUTS) == component.get(outputs)
+        component.do_step(t, 1e-3)
+        knee_actuator.fmu.doStep(t, 1e-3)
 
 # ---------------------------------------------------------------------- two FMUs
 def test_two_fmus_in_one_process_use_their_own_code(fmu_dir, unzipped):

@@ -96,6 +96,7 @@ typedef struct {
     char *is_pending;
     int terminated;             /* the model stopped (fmi2Terminated) */
     int initialized;            /* after fmi2ExitInitializationMode: parameters are fixed */
+    int feedthrough;            /* once initialised: an input set can change an output */
     double time;                /* end of the last successful step */
     PyObject *strings;          /* keeps the last fmi2GetString results alive */
     struct State *deferred;     /* the state whose snapshot the next Python call takes */
@@ -672,15 +673,24 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     Instance *ins = (Instance *)c;
     PyGILState_STATE gil = PyGILState_Ensure();
-    PyObject *values = call_slave(ins, ins->m_exit, NULL, NULL, NULL);
+    /* (every value, whether an input can change an output of the model as built) */
+    PyObject *result = call_slave(ins, ins->m_exit, NULL, NULL, NULL);
     fmi2Status status = fmi2OK;
-    if (values == NULL || store_all(ins, values) < 0) {
+    int feedthrough = -1;
+    if (result != NULL && (!PyTuple_Check(result) || PyTuple_Size(result) != 2)) {
+        PyErr_SetString(PyExc_TypeError,
+                        "_export_exit_initialization returned no (values, feedthrough)");
+    } else if (result != NULL && store_all(ins, PyTuple_GetItem(result, 0)) == 0) {
+        feedthrough = PyObject_IsTrue(PyTuple_GetItem(result, 1));
+    }
+    if (feedthrough < 0) {
         status = python_failure(ins, "fmi2ExitInitializationMode");
         ins->outputs_fresh = 0;
     } else {
         ins->initialized = 1;
+        ins->feedthrough = feedthrough;
     }
-    Py_XDECREF(values);
+    Py_XDECREF(result);
     PyGILState_Release(gil);
     return status;
 }
@@ -824,7 +834,8 @@ static void mark_pending(Instance *ins, Py_ssize_t i)
         ins->is_pending[i] = 1;
         ins->pending[ins->n_pending++] = i;
     }
-    ins->outputs_fresh = 0;
+    if (ins->feedthrough || !ins->initialized)
+        ins->outputs_fresh = 0;   /* else the outputs here stay what Python would return */
 }
 
 EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
