@@ -7,8 +7,9 @@ knees from a passive reference), all on the 1 ms grid with events located:
   only), of the master in-process (the monolithic run) and of the co-simulation (the FMUs,
   kernels compiled inside them as the CLI runs them), and co-simulation / monolithic;
 * per FMU and step: a bare fmpy loop over the same FMUs (setReal/Integer/Boolean of the
-  connected inputs, fmi2GetFMUstate, fmi2DoStep, fmi2Get* of every output read back as the
-  master reads it (array.tolist), fmi2FreeFMUstate - what the master asks of the FMUs,
+  connected inputs, fmi2GetFMUstate into the state of the step before (as the master takes
+  them), fmi2DoStep, fmi2Get* of every output read back as the master reads it
+  (array.tolist) - what the master asks of the FMUs,
   without its exchange or event location), calling the library's functions as the master
   does (fmpy's ctypes functions; also printed: through fmpy's FMU2Slave methods, which add
   a Python status check to each call), and the master above it (co-simulation wall time
@@ -47,12 +48,14 @@ SCALE = 0.1 if QUICK else 1.0
 def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> float:
     """Wall seconds of the least a host must do per step for ``system``'s FMUs (see the
     module docstring); inputs are fed from the outputs just read, Gauss-Seidel. The FMI
-    functions are called as the master calls them, straight through the library's ctypes
-    functions fmpy loaded; ``wrapped``: through fmpy's FMU2Slave methods instead (each adds
-    its status check in Python)."""
+    functions are called as the master calls them (orchestration.fmi.unconverted_functions:
+    ctypes objects built once, no argument conversion); ``wrapped``: through fmpy's
+    FMU2Slave methods instead (each converts its arguments and checks the status in
+    Python)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave, fmi2FMUstate, fmi2ValueReference
-    from orchestration.fmi import CTYPES
+    from orchestration.fmi import CTYPES, unconverted_functions
+    number, count = (float, int) if wrapped else (ctypes.c_double, ctypes.c_size_t)
     instances = {}
     for component in system.components:
         path = str(system.fmu_path(component, fmu_dir))
@@ -62,7 +65,9 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> 
                         instanceName=component.name)
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
-        call = (lambda name, fmu=fmu: getattr(fmu, name)) if wrapped else fmu._functions.get
+        functions = None if wrapped else unconverted_functions(fmu, [
+            "fmi2GetFMUstate", "fmi2DoStep", *(f for _, g, s in CTYPES.values() for f in (g, s))])
+        call = (lambda name, fmu=fmu: getattr(fmu, name)) if wrapped else functions.get
         variables = {v.name: v for v in md.modelVariables}
         for name, value in component.parameters.items():
             setter = {"Real": fmu.setReal, "Integer": fmu.setInteger,
@@ -78,7 +83,7 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> 
                 memory = array.array("d" if fmi_type == "Real" else "i",
                                      bytes(ctypes.sizeof(element) * len(outs)))
                 reads.append((call(getter), (fmi2ValueReference * len(outs))(
-                    *[v.valueReference for v in outs]), len(outs),
+                    *[v.valueReference for v in outs]), count(len(outs)),
                     (element * len(outs)).from_buffer(memory), memory,
                     [f"{component.name}.{v.name}" for v in outs]))
         instances[component.name] = (fmu, variables, reads, call)
@@ -92,34 +97,36 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> 
             links = [c for c in feeds[name] if variables[c.target_variable].type == fmi_type]
             if links:
                 groups.append((call(setter), (fmi2ValueReference * len(links))(
-                    *[variables[c.target_variable].valueReference for c in links]), len(links),
-                    (element * len(links))(), [c.source for c in links]))
+                    *[variables[c.target_variable].valueReference for c in links]),
+                    count(len(links)), (element * len(links))(), [c.source for c in links]))
         writes[name] = groups
     latest = {}
-    for fmu, _, reads, _ in instances.values():
+    handles = {name: fmu.component if wrapped else ctypes.c_void_p(fmu.component)
+               for name, (fmu, _, _, _) in instances.items()}
+    for name, (fmu, _, reads, _) in instances.items():
         for getter, vrs, n, buffer, memory, names in reads:
-            getter(fmu.component, vrs, n, buffer)
+            getter(handles[name], vrs, n, buffer)
             latest.update(zip(names, memory.tolist()))
-    state_calls = ("fmi2GetFMUstate", "fmi2DoStep", "fmi2FreeFMUstate")
-    order = [(instances[n][0].component, writes[n], instances[n][2],
-              *(instances[n][3](f) for f in state_calls)) for n in system.ordering]
+    order = [(handles[n], writes[n], instances[n][2], fmi2FMUstate(),
+              instances[n][3]("fmi2GetFMUstate"), instances[n][3]("fmi2DoStep"))
+             for n in system.ordering]
     steps = round(stop_time / system.step)
     h = system.step
     start = time.perf_counter()
     for k in range(steps):
         t = k * h
-        for handle, groups, reads, get_state, do_step, free_state in order:
+        for handle, groups, reads, state, get_state, do_step in order:
             for setter, vrs, n, buffer, sources in groups:
                 buffer[:] = [latest[s] for s in sources]
                 setter(handle, vrs, n, buffer)
-            state = fmi2FMUstate()
-            get_state(handle, ctypes.byref(state))
-            do_step(handle, t, h, 0)
+            get_state(handle, ctypes.byref(state))     # into the state of the step before
+            do_step(handle, number(t), number(h), 0)
             for getter, vrs, n, buffer, memory, names in reads:
                 getter(handle, vrs, n, buffer)
                 latest.update(zip(names, memory.tolist()))
-            free_state(handle, ctypes.byref(state))
     elapsed = time.perf_counter() - start
+    for name, (fmu, _, _, _) in instances.items():
+        fmu.fmi2FreeFMUstate(fmu.component, ctypes.byref(order[system.ordering.index(name)][3]))
     for fmu, _, _, _ in instances.values():
         fmu.terminate()
         fmu.fmi2FreeInstance(fmu.component)   # the library stays loaded (see orchestration/fmi.py)

@@ -14,7 +14,7 @@ import itertools
 import os
 import shutil
 import tempfile
-from ctypes import byref, c_void_p, sizeof
+from ctypes import byref, c_double, c_int, c_size_t, c_void_p, sizeof
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -27,7 +27,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2Boolean, fmi2CallbackAllocateMemoryTYPE,
                        fmi2ValueReference)
 from fmpy.logging import addLoggerProxy
 
-from .protocol import InstanceError, Terminated, store, value_slots
+from .protocol import (InstanceError, Terminated, by_source, gatherer, store, tuple_getter,
+                       value_slots)
 
 STATUS_LABELS = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
 # FMI type -> (ctypes element, getter, setter)
@@ -161,11 +162,10 @@ class FmiInstance:
             self.fmu = None
             raise InstanceError(f"instantiating {name} failed: {error}") from error
         self.instantiated = True
-        self.handle = self.fmu.component
-        functions = self.fmu._functions   # the library's functions, argtypes set by fmpy
-        self._raw = {name: functions[name] for name in (
+        self.handle = c_void_p(self.fmu.component)
+        self._raw = unconverted_functions(self.fmu, (
             "fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate",
-            *(f for _, g, s in CTYPES.values() for f in (g, s)))}
+            *(f for _, g, s in CTYPES.values() for f in (g, s))))
         self._do_step = self._raw["fmi2DoStep"]
         self._get_fmu_state = self._raw["fmi2GetFMUstate"]
         self._set_fmu_state = self._raw["fmi2SetFMUstate"]
@@ -188,6 +188,10 @@ class FmiInstance:
         self._readers = self._readers_for(names, names)
         self._feedthrough_readers = self._readers_for([n for n in names if n in feedthrough],
                                                       names)
+        read_order = [n for fmi_type in CTYPES for n in names
+                      if self.variables[n].type == fmi_type]   # the readers' order
+        self._arrange = (None if read_order == names else
+                         tuple_getter(tuple(read_order.index(n) for n in names)))
         self.values = [0] * len(names)
 
     def _readers_for(self, subset: list[str], names: list[str]) -> list:
@@ -203,7 +207,7 @@ class FmiInstance:
                 vrs = (fmi2ValueReference * len(group))(
                     *[self.variables[n].valueReference for n in group])
                 memory = array.array(_ARRAY_CODES[element], bytes(sizeof(element) * len(group)))
-                readers.append((self._raw[getter], getter, vrs, len(group),
+                readers.append((self._raw[getter], getter, vrs, c_size_t(len(group)),
                                 (element * len(group)).from_buffer(memory), memory,
                                 value_slots([names.index(n) for n in group])))
         return readers
@@ -212,14 +216,16 @@ class FmiInstance:
         """Wire inputs: ``links`` are (input variable, source instance, source index)."""
         self._input_groups = []
         for fmi_type in CTYPES:
-            group = [link for link in links if self.variables[link[0]].type == fmi_type]
+            group = by_source([link for link in links
+                               if self.variables[link[0]].type == fmi_type])
             if group:
                 element, _, setter = CTYPES[fmi_type]
                 vrs = (fmi2ValueReference * len(group))(
                     *[self.variables[name].valueReference for name, _, _ in group])
                 sources = [(source, index) for _, source, index in group]
-                self._input_groups.append((self._raw[setter], setter, vrs, len(group),
-                                           (element * len(group))(), sources))
+                self._input_groups.append((self._raw[setter], setter, vrs,
+                                           c_size_t(len(group)), (element * len(group))(),
+                                           gatherer(sources)))
         self._pulled = [None] * len(self._input_groups)
 
     @property
@@ -251,7 +257,13 @@ class FmiInstance:
 
     # .. stepping ..
     def read_outputs(self) -> None:
-        self.values = self._read(self._readers, [0] * len(self.values))
+        values = []
+        for function, name, vrs, count, buffer, memory, _ in self._readers:
+            status = function(self.handle, vrs, count, buffer)
+            if status > 1:
+                self._status(name, status)
+            values += memory.tolist()
+        self.values = values if self._arrange is None else list(self._arrange(values))
 
     def read_feedthrough(self) -> None:
         if self._feedthrough_readers:
@@ -275,8 +287,8 @@ class FmiInstance:
         True if anything was set."""
         unset = new_point and self.holds_outputs
         changed = False
-        for k, (function, name, vrs, count, buffer, sources) in enumerate(self._input_groups):
-            values = [source.values[index] for source, index in sources]
+        for k, (function, name, vrs, count, buffer, gather) in enumerate(self._input_groups):
+            values = gather()
             if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
                 buffer[:] = values
                 status = function(self.handle, vrs, count, buffer)
@@ -288,7 +300,8 @@ class FmiInstance:
 
     def step(self, time: float, step_size: float) -> None:
         """fmi2DoStep; fmi2Discard with Terminated becomes :class:`Terminated`."""
-        status = self._do_step(self.handle, time, step_size, self._no_set_prior)
+        status = self._do_step(self.handle, c_double(time), c_double(step_size),
+                               self._no_set_prior)
         if status == fmi2Discard and self._terminated():
             raise Terminated(f"{self.name} terminated the simulation")
         if status > 1:
@@ -301,8 +314,10 @@ class FmiInstance:
             return False
 
     # .. FMU states ..
-    def get_state(self):
-        state = fmi2FMUstate()
+    def get_state(self, previous=None):
+        """A snapshot; ``previous`` (one of this instance's no longer needed) is taken into
+        in place of a new one."""
+        state = fmi2FMUstate() if previous is None else previous[0]
         status = self._get_fmu_state(self.handle, byref(state))
         if status > 1:
             self._status("fmi2GetFMUstate", status)
@@ -346,8 +361,22 @@ class FmiInstance:
             if self.initialized and self.failed_status is None:
                 _quietly(self.fmu.terminate)
             if self.failed_status != fmi2Fatal:
-                _quietly(lambda: self.fmu.fmi2FreeInstance(self.handle))
+                _quietly(lambda: self.fmu.fmi2FreeInstance(self.fmu.component))
         _LOG_SINKS.pop(self._environment, None)
+
+
+def unconverted_functions(fmu, names) -> dict:
+    """The FMU library's functions ``names``, declared with no argument types: the calls
+    pass ctypes objects (the handle, value references, counts and buffers built once, the
+    times as c_double) and Python ints, which ctypes hands over as they are (0.3 us a call
+    here, against 0.7 us through the prototypes fmpy declares, which convert every
+    argument)."""
+    functions = {}
+    for name in names:
+        function = fmu.dll[name]      # a new function object: fmpy's keeps its prototype
+        function.restype = c_int
+        functions[name] = function
+    return functions
 
 
 def _holds_outputs(unzip_dir: str) -> bool:

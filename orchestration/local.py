@@ -15,7 +15,7 @@ from plant.component import (OUTPUT, STRING, Component, ComponentError, Paramete
                              tuple_getter)
 from plant.components import BipedPlantComponent, KneeActuatorComponent, SslipPlantComponent
 
-from .protocol import InstanceError, Terminated
+from .protocol import InstanceError, Terminated, by_source, gatherer
 
 #: model name (= FMU file stem) -> component class
 COMPONENTS: dict[str, type[Component]] = {cls.model_name: cls for cls in (
@@ -110,12 +110,14 @@ class LocalInstance:
     def connect_inputs(self, links: list) -> None:
         self._input_groups = []
         for fmi_type in {self._variables[link[0]][1].type: None for link in links}:
-            group = [link for link in links if self._variables[link[0]][1].type == fmi_type]
+            group = by_source([link for link in links
+                               if self._variables[link[0]][1].type == fmi_type])
             indices = tuple(self._variables[n][0] for n, _, _ in group)
             if not self.component._settable[fmi_type].issuperset(indices):
                 raise InstanceError(f"{self.name}: inputs {[n for n, _, _ in group]} are not "
                                     f"all settable inputs of type {fmi_type}")
-            self._input_groups.append((indices, [(source, i) for _, source, i in group]))
+            self._input_groups.append((indices,
+                                       gatherer([(source, i) for _, source, i in group])))
         self._pulled = [None] * len(self._input_groups)
 
     @property
@@ -156,8 +158,8 @@ class LocalInstance:
         unset = new_point and self.holds_outputs   # are the sources' (system.check_variables)
         changed = False
         try:
-            for k, (indices, sources) in enumerate(self._input_groups):
-                values = [source.values[i] for source, i in sources]
+            for k, (indices, gather) in enumerate(self._input_groups):
+                values = gather()
                 if values != self._pulled[k] or (unset and k == len(self._input_groups) - 1):
                     set_values(indices, values)
                     self._pulled[k] = values
@@ -172,7 +174,7 @@ class LocalInstance:
             self.log.append(f"[WARNING] log: {message}")
             raise Terminated(f"{self.name} terminated the simulation: {message}")
 
-    def get_state(self):
+    def get_state(self, previous=None):
         return self.component.get_state(), self.values, list(self._pulled)
 
     def set_state(self, snapshot) -> None:

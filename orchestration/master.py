@@ -134,6 +134,7 @@ class _Master:
         self.descriptions = check_run(system, None, stop_time, step, event_tol, backend)
         self.stop_time, self.step, self.event_tol = float(stop_time), float(step), event_tol
         self.locate_events = locate_events
+        self._step_states = []    # the states of the last step's start, taken into again
         self.progress = None
         self.overrides = input_overrides
         _check_overrides(input_overrides, system,
@@ -177,6 +178,8 @@ class _Master:
 
     def _finish(self, reason: str, message: str | None = None) -> CosimResult:
         """Free everything (never raises) and package what was recorded."""
+        self._free_states(self._step_states)
+        self._step_states = []
         for instance in self.instances:
             instance.close()
         failed = self.active if reason != "stop_time" else None
@@ -363,15 +366,12 @@ class _Master:
         if not self.locate_events:
             return self._step_logging_at_grid(time, end)
         snapshot = self._save_states()
-        try:
-            before = self._watched()
-            self._co_step(time, end - time)
-            after = self._watched()
-            if not any(w.fired(b, a) for w, b, a in zip(self.watches, before, after)):
-                return end
-            return self._locate(time, end, snapshot, before, after)
-        finally:
-            self._free_states(snapshot)
+        before = self._watched()
+        self._co_step(time, end - time)
+        after = self._watched()
+        if not any(w.fired(b, a) for w, b, a in zip(self.watches, before, after)):
+            return end
+        return self._locate(time, end, snapshot, before, after)
 
     def _step_logging_at_grid(self, time: float, end: float) -> float:
         before = self._watched()
@@ -406,11 +406,14 @@ class _Master:
 
     # .. states ..
     def _save_states(self) -> list:
-        snapshot = []
-        for instance in self.instances:
+        """Every instance's state, each taken into the one of the step before (FMI lets a
+        state be overwritten: no allocation and no free per step); freed by _finish."""
+        kept = self._step_states or [(instance, None) for instance in self.instances]
+        self._step_states = []
+        for instance, state in kept:
             self.active = instance
-            snapshot.append((instance, instance.get_state()))
-        return snapshot
+            self._step_states.append((instance, instance.get_state(state)))
+        return self._step_states
 
     def _restore_states(self, snapshot) -> None:
         for instance, state in snapshot:

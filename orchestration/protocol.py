@@ -12,7 +12,8 @@ or a component object in this process (``orchestration/local.py``)::
     instance.setup(start, stop); instance.set_value(name, value)
     instance.enter_initialization(); instance.exit_initialization()
     instance.pull_inputs(new_point); instance.step(t, h); instance.read_outputs()
-    snapshot = instance.get_state(); instance.set_state(snapshot); instance.free_state(snapshot)
+    snapshot = instance.get_state(previous=None)   # previous: a snapshot to take into
+    instance.set_state(snapshot); instance.free_state(snapshot)
     instance.close()
 
 with the attributes ``name``, ``log`` (lines the instance logged), ``values`` (the outputs
@@ -25,6 +26,8 @@ set anything (if not, the feedthrough outputs read last still hold). A call that
 which the instance wants to stop raises :class:`Terminated`.
 """
 from __future__ import annotations
+
+from plant.component import tuple_getter
 
 
 def value_slots(positions: list[int]):
@@ -42,6 +45,39 @@ def store(values: list, slots, group) -> None:
     else:
         for position, value in zip(slots, group):
             values[position] = value
+
+
+
+def by_source(links: list[tuple]) -> list[tuple]:
+    """``links`` ((input, source instance, index in its values) triples) with each source
+    instance's together, in the order the instances first appear (for :func:`gatherer`)."""
+    order: dict = {}
+    for _, source, _ in links:
+        order.setdefault(source, len(order))
+    return sorted(links, key=lambda link: order[link[1]])
+
+
+def gatherer(sources: list[tuple]):
+    """A function () -> the current values at ``sources`` ((source instance, index in its
+    values) pairs, each instance's together: :func:`by_source`) as a tuple, with one
+    itemgetter per source instance."""
+    runs: list = []
+    for source, index in sources:
+        if runs and runs[-1][0] is source:
+            runs[-1][1].append(index)
+        else:
+            runs.append((source, [index]))
+    getters = tuple((source, tuple_getter(tuple(indices))) for source, indices in runs)
+    if len(getters) == 1:
+        ((source, get),) = getters
+        return lambda: get(source.values)
+
+    def gathered():
+        values = ()
+        for source, get in getters:
+            values += get(source.values)
+        return values
+    return gathered
 
 
 class InstanceError(RuntimeError):
