@@ -3,21 +3,22 @@
 For each scenario (passive S-SLIP 10 s, gait switch 12.5 s, biped walk 20 s on vsaUT-II
 knees from a passive reference), all on the 1 ms grid with events located:
 
-* simulated time / wall time of the compiled floor (orchestration/compiled.py, S-SLIP
-  only), of the master in-process (the monolithic run) and of the co-simulation (the FMUs,
+* simulated time / wall time of the compiled floor (orchestration/compiled.py for the
+  S-SLIP, orchestration/compiled_biped.py for the biped: its kernels on the grid), of the
+  master in-process (the monolithic run) and of the co-simulation (the FMUs,
   kernels compiled inside them as the CLI runs them), and co-simulation / monolithic;
-* per FMU and step: a bare fmpy loop over the same FMUs (setReal/Integer/Boolean of the
-  connected inputs, fmi2GetFMUstate into the state of the step before (as the master takes
-  them), fmi2DoStep, fmi2Get* of every output read back as the master reads it
-  (array.tolist) - what the master asks of the FMUs,
-  without its exchange or event location), calling the library's functions as the master
-  does (fmpy's ctypes functions; also printed: through fmpy's FMU2Slave methods, which add
-  a Python status check to each call), and the master above it (co-simulation wall time
-  minus the bare loop's, per FMU and step);
+* per FMU and step: a bare fmpy loop over the same FMUs making the master's FMI calls in
+  the master's order (the states, the Gauss-Seidel step, the exchange with its
+  feedthrough reads: :func:`bare_fmpy_loop`) without the master's own work (its
+  bookkeeping, event detection and location, recording), calling the library's functions
+  as the master does (also printed: through fmpy's FMU2Slave methods, which convert the
+  arguments and check the status in Python), and the master above it (co-simulation wall
+  time minus the bare loop's, per FMU and step);
 * event-location iterations per event (median, max) from the event log.
 
 Warm caches: FMUs built (fmus.build.cached_fmus), kernels compiled, before any timing; each
-wall time is the best of three runs (the machine is shared).
+wall time is the best of five, the five measures of a scenario run in turn (interleaved),
+so that a slow spell of the shared machine hits them alike.
 Run: python benchmarks/bench_master.py [--quick]   (--quick: a tenth of each run)
 """
 import array
@@ -36,6 +37,7 @@ from _common import timed  # noqa: E402  (puts the project on sys.path)
 from fmus.build import cached_fmus  # noqa: E402
 from orchestration import biped_walk as bw  # noqa: E402
 from orchestration import compiled  # noqa: E402
+from orchestration.compiled_biped import run_compiled_biped  # noqa: E402
 from orchestration import gait_switch as gs  # noqa: E402
 from orchestration.cli import SYSTEMS_DIR  # noqa: E402
 from orchestration.master import run  # noqa: E402
@@ -46,103 +48,146 @@ SCALE = 0.1 if QUICK else 1.0
 
 
 def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> float:
-    """Wall seconds of the least a host must do per step for ``system``'s FMUs (see the
-    module docstring); inputs are fed from the outputs just read, Gauss-Seidel. The FMI
-    functions are called as the master calls them (orchestration.fmi.unconverted_functions:
-    ctypes objects built once, no argument conversion); ``wrapped``: through fmpy's
-    FMU2Slave methods instead (each converts its arguments and checks the status in
-    Python)."""
+    """Wall seconds of the FMI calls the master makes for ``system``'s FMUs, in its order,
+    without its own work (module docstring): per step every state taken into the one of
+    the step before; Gauss-Seidel in ``system.ordering``: the inputs whose sources changed
+    set, fmi2DoStep, every output read (except where the FMU holds its outputs over the
+    step); then the exchange at the new point: each FMU's changed inputs set and its
+    direct-feedthrough outputs read again. The functions are called as the master calls
+    them (orchestration.fmi.unconverted_functions: ctypes objects built once, no argument
+    conversion); ``wrapped``: through fmpy's FMU2Slave methods instead (each converts its
+    arguments and checks the status in Python)."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave, fmi2FMUstate, fmi2ValueReference
-    from orchestration.fmi import CTYPES, unconverted_functions
+    from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
+    from orchestration.fmi import CTYPES, holds_outputs, unconverted_functions
     number, count = (float, int) if wrapped else (ctypes.c_double, ctypes.c_size_t)
-    instances = {}
+    fmus, readers, feedthrough_readers, holding = {}, {}, {}, {}
     for component in system.components:
         path = str(system.fmu_path(component, fmu_dir))
         md = read_model_description(path)
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+        folder = extract(path)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder,
                         modelIdentifier=md.coSimulation.modelIdentifier,
                         instanceName=component.name)
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         functions = None if wrapped else unconverted_functions(fmu, [
             "fmi2GetFMUstate", "fmi2DoStep", *(f for _, g, s in CTYPES.values() for f in (g, s))])
-        call = (lambda name, fmu=fmu: getattr(fmu, name)) if wrapped else functions.get
-        variables = {v.name: v for v in md.modelVariables}
+        fmu.call = (lambda name, fmu=fmu: getattr(fmu, name)) if wrapped else functions.get
+        fmu.handle = fmu.component if wrapped else ctypes.c_void_p(fmu.component)
+        fmu.variables = {v.name: v for v in md.modelVariables}
         for name, value in component.parameters.items():
+            v = fmu.variables[name]
             setter = {"Real": fmu.setReal, "Integer": fmu.setInteger,
-                      "Boolean": fmu.setBoolean, "String": fmu.setString}[variables[name].type]
-            setter([variables[name].valueReference],
-                   [value if variables[name].type != "String" else str(value)])
+                      "Boolean": fmu.setBoolean, "String": fmu.setString}[v.type]
+            setter([v.valueReference], [value if v.type != "String" else str(value)])
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        reads = []
-        for fmi_type, (element, getter, _) in CTYPES.items():
-            outs = [v for v in md.modelVariables if v.causality == "output" and v.type == fmi_type]
-            if outs:
-                memory = array.array("d" if fmi_type == "Real" else "i",
-                                     bytes(ctypes.sizeof(element) * len(outs)))
-                reads.append((call(getter), (fmi2ValueReference * len(outs))(
-                    *[v.valueReference for v in outs]), count(len(outs)),
-                    (element * len(outs)).from_buffer(memory), memory,
-                    [f"{component.name}.{v.name}" for v in outs]))
-        instances[component.name] = (fmu, variables, reads, call)
-    feeds = {name: [] for name in instances}
-    for c in system.connections:
-        feeds[c.target_instance].append(c)
-    writes = {}
-    for name, (fmu, variables, _, call) in instances.items():
-        groups = []
-        for fmi_type, (element, _, setter) in CTYPES.items():
-            links = [c for c in feeds[name] if variables[c.target_variable].type == fmi_type]
-            if links:
-                groups.append((call(setter), (fmi2ValueReference * len(links))(
-                    *[variables[c.target_variable].valueReference for c in links]),
-                    count(len(links)), (element * len(links))(), [c.source for c in links]))
-        writes[name] = groups
+        feedthrough = {u.variable.name for u in md.outputs
+                       if u.dependencies is None or u.dependencies}
+        outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in CTYPES]
+        readers[component.name] = _readers(fmu, component.name, outputs, count)
+        feedthrough_readers[component.name] = _readers(
+            fmu, component.name, [v for v in outputs if v.name in feedthrough], count)
+        holding[component.name] = holds_outputs(folder)
+        fmus[component.name] = fmu
     latest = {}
-    handles = {name: fmu.component if wrapped else ctypes.c_void_p(fmu.component)
-               for name, (fmu, _, _, _) in instances.items()}
-    for name, (fmu, _, reads, _) in instances.items():
-        for getter, vrs, n, buffer, memory, names in reads:
-            getter(handles[name], vrs, n, buffer)
-            latest.update(zip(names, memory.tolist()))
-    order = [(handles[n], writes[n], instances[n][2], fmi2FMUstate(),
-              instances[n][3]("fmi2GetFMUstate"), instances[n][3]("fmi2DoStep"))
+    for name in system.ordering:
+        _read(fmus[name].handle, readers[name], latest)
+    setters = {name: _setters(fmu, [c for c in system.connections if c.target_instance == name],
+                              count) for name, fmu in fmus.items()}
+    order = [(fmus[n].handle, setters[n], readers[n], feedthrough_readers[n], holding[n],
+              fmi2FMUstate(), fmus[n].call("fmi2GetFMUstate"), fmus[n].call("fmi2DoStep"))
              for n in system.ordering]
     steps = round(stop_time / system.step)
     h = system.step
     start = time.perf_counter()
     for k in range(steps):
         t = k * h
-        for handle, groups, reads, state, get_state, do_step in order:
-            for setter, vrs, n, buffer, sources in groups:
-                buffer[:] = [latest[s] for s in sources]
-                setter(handle, vrs, n, buffer)
+        for handle, _, _, _, _, state, get_state, _ in order:
             get_state(handle, ctypes.byref(state))     # into the state of the step before
+        for handle, groups, reads, _, holds, _, _, do_step in order:
+            _set_changed(handle, groups, latest)
             do_step(handle, number(t), number(h), 0)
-            for getter, vrs, n, buffer, memory, names in reads:
-                getter(handle, vrs, n, buffer)
-                latest.update(zip(names, memory.tolist()))
+            if not holds:
+                _read(handle, reads, latest)
+        for handle, groups, _, feedthrough_reads, _, _, _, _ in order:
+            if _set_changed(handle, groups, latest):
+                _read(handle, feedthrough_reads, latest)
     elapsed = time.perf_counter() - start
-    for name, (fmu, _, _, _) in instances.items():
-        fmu.fmi2FreeFMUstate(fmu.component, ctypes.byref(order[system.ordering.index(name)][3]))
-    for fmu, _, _, _ in instances.values():
+    for (handle, *_, state, _, _), name in zip(order, system.ordering):
+        fmus[name].fmi2FreeFMUstate(fmus[name].component, ctypes.byref(state))
+    for fmu in fmus.values():
         fmu.terminate()
         fmu.fmi2FreeInstance(fmu.component)   # the library stays loaded (see orchestration/fmi.py)
     return elapsed
 
 
-RUNS = 3   # each wall time is the best of RUNS runs: the machine is shared (±20 % run to run)
+def _readers(fmu, instance: str, outputs: list, count) -> list:
+    """Per FMI type: (getter, value references, count, buffer, its memory, qualified names)."""
+    from fmpy.fmi2 import fmi2ValueReference
+    from orchestration.fmi import CTYPES
+    readers = []
+    for fmi_type, (element, getter, _) in CTYPES.items():
+        group = [v for v in outputs if v.type == fmi_type]
+        if group:
+            memory = array.array("d" if fmi_type == "Real" else "i",
+                                 bytes(ctypes.sizeof(element) * len(group)))
+            readers.append((fmu.call(getter), (fmi2ValueReference * len(group))(
+                *[v.valueReference for v in group]), count(len(group)),
+                (element * len(group)).from_buffer(memory), memory,
+                [f"{instance}.{v.name}" for v in group]))
+    return readers
 
 
-def best(fn):
-    """(best wall seconds of RUNS runs, the result of the last)."""
-    times = []
+def _setters(fmu, connections: list, count) -> list:
+    """Per FMI type: (setter, value references, count, buffer, source names, last set)."""
+    from fmpy.fmi2 import fmi2ValueReference
+    from orchestration.fmi import CTYPES
+    groups = []
+    for fmi_type, (element, _, setter) in CTYPES.items():
+        links = [c for c in connections if fmu.variables[c.target_variable].type == fmi_type]
+        if links:
+            groups.append([fmu.call(setter), (fmi2ValueReference * len(links))(
+                *[fmu.variables[c.target_variable].valueReference for c in links]),
+                count(len(links)), (element * len(links))(), [c.source for c in links], None])
+    return groups
+
+
+def _read(handle, readers, latest: dict) -> None:
+    for getter, vrs, n, buffer, memory, names in readers:
+        getter(handle, vrs, n, buffer)
+        latest.update(zip(names, memory.tolist()))
+
+
+def _set_changed(handle, groups, latest: dict) -> bool:
+    """Set each input group whose sources' latest values differ from those it was set to."""
+    changed = False
+    for group in groups:
+        setter, vrs, n, buffer, sources, last = group
+        values = [latest[s] for s in sources]
+        if values != last:
+            buffer[:] = values
+            setter(handle, vrs, n, buffer)
+            group[5] = values
+            changed = True
+    return changed
+
+
+RUNS = 5   # rounds: the machine is shared and its speed drifts (±30 % over minutes)
+
+
+def interleaved(runs: dict) -> dict:
+    """``{name: (best wall seconds, result of the last run)}`` of the functions ``runs``,
+    run in turn RUNS rounds (each round runs every one once): a slow spell of the machine
+    then slows every measure of a round alike instead of one measure's runs."""
+    times = {name: [] for name in runs}
+    results = {}
     for _ in range(RUNS):
-        elapsed, out = timed(fn)
-        times.append(elapsed)
-    return min(times), out
+        for name, fn in runs.items():
+            elapsed, results[name] = timed(fn)
+            times[name].append(elapsed)
+    return {name: (min(times[name]), results[name]) for name in runs}
 
 
 def iterations(result) -> str:
@@ -152,15 +197,24 @@ def iterations(result) -> str:
     return f"{len(counts)} events, iterations median {np.median(counts):g}, max {max(counts)}"
 
 
-def report(name, stop_time, system, fmu_dir, t_local, local, t_cosim, cosim, t_floor=None):
+def scenario(name, stop_time, system, fmu_dir, floor, local, cosim) -> None:
+    """Time the compiled ``floor``, the monolithic run ``local``, the co-simulation ``cosim``
+    and the bare loops over ``system``'s FMUs (interleaved), then print the floors."""
+    floor(0.05 * stop_time)
+    local(0.05 * stop_time)
+    cosim(0.05 * stop_time)
+    bare_fmpy_loop(system, fmu_dir, 0.05 * stop_time)
+    measured = interleaved({
+        "floor": lambda: floor(stop_time), "local": lambda: local(stop_time),
+        "cosim": lambda: cosim(stop_time),
+        "bare": lambda: bare_fmpy_loop(system, fmu_dir, stop_time),
+        "wrapped": lambda: bare_fmpy_loop(system, fmu_dir, stop_time, wrapped=True)})
+    (t_floor, _), (t_local, local), (t_cosim, cosim), (t_bare, _), (t_wrapped, _) = (
+        measured[k] for k in ("floor", "local", "cosim", "bare", "wrapped"))
     n_fmus = len(system.components)
     steps = round(stop_time / system.step)
-    t_bare = min(bare_fmpy_loop(system, fmu_dir, stop_time) for _ in range(RUNS))
-    t_wrapped = min(bare_fmpy_loop(system, fmu_dir, stop_time, wrapped=True)
-                    for _ in range(RUNS))
     print(f"\n{name} ({stop_time:g} s simulated, {n_fmus} FMUs, h = {system.step * 1e3:g} ms)")
-    if t_floor is not None:
-        print(f"  compiled floor      {t_floor:8.3f} s   {stop_time / t_floor:8.1f}x real time")
+    print(f"  compiled floor      {t_floor:8.3f} s   {stop_time / t_floor:8.1f}x real time")
     print(f"  monolithic (master) {t_local:8.3f} s   {stop_time / t_local:8.1f}x real time   "
           f"({local.stop_reason})")
     print(f"  co-simulation       {t_cosim:8.3f} s   {stop_time / t_cosim:8.1f}x real time   "
@@ -178,41 +232,29 @@ def report(name, stop_time, system, fmu_dir, t_local, local, t_cosim, cosim, t_f
 
 def sslip_scenarios(fmu_dir):
     passive = load_system(SYSTEMS_DIR / "sslip_passive.json")
-    stop = 10.0 * SCALE
     arguments = compiled.passive_arguments()
-    compiled.run_compiled(**{**arguments, "stop_time": 0.05})
-    run(passive, fmu_dir, stop_time=0.05)
-    run(passive, stop_time=0.05, backend="local")
-    t_floor, _ = best(lambda: compiled.run_compiled(**{**arguments, "stop_time": stop}))
-    t_local, local = best(lambda: run(passive, stop_time=stop, backend="local"))
-    t_cosim, cosim = best(lambda: run(passive, fmu_dir, stop_time=stop))
-    report("passive S-SLIP (sslip_passive)", stop, passive, fmu_dir, t_local, local, t_cosim,
-           cosim, t_floor)
-
-    scenario = gs.Scenario(stop_time=12.5 * SCALE)
-    arguments = compiled.gait_switch_arguments(scenario)
-    compiled.run_compiled(**{**arguments, "stop_time": 0.05})
-    gs.run_cosim(gs.Scenario(stop_time=0.05), fmu_dir)
-    gs.run_monolithic(gs.Scenario(stop_time=0.05))
-    t_floor, _ = best(lambda: compiled.run_compiled(**arguments))
-    t_local, local = best(lambda: gs.run_monolithic(scenario))
-    t_cosim, cosim = best(lambda: gs.run_cosim(scenario, fmu_dir))
-    report("gait switch (sslip_gait_switch)", scenario.stop_time, gs.scenario_system(scenario),
-           fmu_dir, t_local, local, t_cosim, cosim, t_floor)
+    scenario("passive S-SLIP (sslip_passive)", 10.0 * SCALE, passive, fmu_dir,
+             lambda stop: compiled.run_compiled(**{**arguments, "stop_time": stop}),
+             lambda stop: run(passive, stop_time=stop, backend="local"),
+             lambda stop: run(passive, fmu_dir, stop_time=stop))
+    stop = 12.5 * SCALE
+    switch = gs.Scenario(stop_time=stop)
+    arguments = compiled.gait_switch_arguments(switch)
+    scenario("gait switch (sslip_gait_switch)", stop, gs.scenario_system(switch), fmu_dir,
+             lambda stop: compiled.run_compiled(**{**arguments, "stop_time": stop}),
+             lambda stop: gs.run_monolithic(gs.Scenario(stop_time=stop)),
+             lambda stop: gs.run_cosim(gs.Scenario(stop_time=stop), fmu_dir))
 
 
 def biped_walk(fmu_dir):
     reference, _ = bw.passive_reference(bw.run_passive())      # the --reference FILE, untimed
     stop = bw.WALK_STOP * SCALE
     vsa = bw.KNEE_ACTUATORS["vsa"]
-    bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference, stop_time=0.05, vsa=vsa)
-    bw.run_walk(reference, 0.05, vsa=vsa)
-    t_local, local = best(lambda: bw.run_walk(reference, stop, vsa=vsa))
-    t_cosim, cosim = best(lambda: bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference, stop,
-                                                vsa=vsa))
     system = bw.biped_system(bw.WALK_CONTROL, reference, stop, vsa=vsa)
-    report("biped walk (vsaUT-II knees, --reference)", stop, system, fmu_dir, t_local, local,
-           t_cosim, cosim)
+    scenario("biped walk (vsaUT-II knees, --reference)", stop, system, fmu_dir,
+             lambda stop: run_compiled_biped(system, stop),
+             lambda stop: bw.run_walk(reference, stop, vsa=vsa),
+             lambda stop: bw.run_cosim(fmu_dir, bw.WALK_CONTROL, reference, stop, vsa=vsa))
 
 
 def main():

@@ -162,13 +162,15 @@ class ComponentSlave(Fmi2Slave):
         self._apply(pending)
         return self.component.current_outputs()
 
-    def _export_step(self, pending, t: float, h: float, snapshot: bool) -> tuple:
+    def _export_step(self, pending, t: float, h: float, snapshot: bool, later) -> tuple:
         """The step; with ``snapshot``, first the snapshot an fmi2GetFMUstate deferred to
-        this call, left in ``_snapshot_before_step`` (the library takes it from there, even
-        when the step fails)."""
+        this call, between the values set before it (``pending``) and those set after it
+        (``later``), left in ``_snapshot_before_step`` (the library takes it from there,
+        even when the step fails)."""
         self._apply(pending)
         if snapshot:
             self._snapshot_before_step = self.component.get_state()
+        self._apply(later)
         running = self.do_step(t, h)
         return running, self.component.current_outputs()
 

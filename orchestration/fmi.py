@@ -151,7 +151,7 @@ class FmiInstance:
         self._input_groups: list = []
         self._environment = next(_ENVIRONMENT_IDS)
         self._no_set_prior = fmi2False if rollback else fmi2True
-        self.holds_outputs = _holds_outputs(unzip_dir)
+        self.holds_outputs = holds_outputs(unzip_dir)
         try:
             self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=unzip_dir,
                                  modelIdentifier=description.coSimulation.modelIdentifier,
@@ -379,7 +379,7 @@ def unconverted_functions(fmu, names) -> dict:
     return functions
 
 
-def _holds_outputs(unzip_dir: str) -> bool:
+def holds_outputs(unzip_dir: str) -> bool:
     """Whether the FMU declares that doStep leaves its outputs as they were (the vendor
     annotation ``<Tool name="vskwalk"><HoldsOutputs/></Tool>`` of fmus/base.py)."""
     root = ElementTree.parse(Path(unzip_dir) / "modelDescription.xml").getroot()

@@ -182,3 +182,22 @@ def test_rejects_bad_input():
         run_compiled(**{**args, "step": 0.0})
     with pytest.raises(ValueError, match="single support"):
         run_compiled(**{**args, "start": Start(1.5, 0.8, 0.0, math.radians(70))})
+
+
+def test_the_compiled_biped_floor_walks_the_masters_walk():
+    """The biped speed floor (orchestration/compiled_biped.py: the three kernels in the
+    master's Gauss-Seidel order, on the grid only) walks as the master's monolithic run of
+    the same system does: the master moves its points onto contact changes, the floor does
+    not (the controller samples at the touch-downs there), and over 3 s of walking (4-5
+    steps, 2 m) the hip ends within 5 mm of the master's (2.3 mm here)."""
+    from controller.components import DEFAULT_BIPED_REFERENCE
+    from controller.references import read_reference_file
+    from orchestration import biped_walk as bw
+    from orchestration.compiled_biped import run_compiled_biped
+    reference = read_reference_file(DEFAULT_BIPED_REFERENCE)
+    system = bw.biped_system(bw.WALK_CONTROL, reference, 3.0, vsa=bw.KNEE_ACTUATORS["vsa"])
+    t, x = run_compiled_biped(system)
+    master = bw.run_walk(reference, 3.0, vsa=bw.KNEE_ACTUATORS["vsa"])
+    assert t[-1] == pytest.approx(3.0) and len(t) == 3001
+    assert x[-1] > 1.5                                    # walked, did not fall
+    assert abs(x[-1] - master.data["plant.x"][-1]) < 5e-3

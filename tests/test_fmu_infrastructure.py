@@ -192,7 +192,8 @@ def test_a_state_is_the_instance_as_it_was_at_fmi2GetFMUstate(knee_actuator, fmu
     to the next call into Python (the step itself, in a master's loop; docs/fmus.md): with
     inputs set before it, a second state taken, outputs read, a state serialised before any
     step and another freed untouched in between, each state restored continues exactly as
-    a run that took none."""
+    a run that took none; values set after a state go to the model after its snapshot (a
+    variable set again takes the snapshot first)."""
     parameters = {"tau": 0.02} if mode == 0 else {"mode": 1}
     straight = Instance(fmu_dir / "KneeActuator.fmu", unzipped["KneeActuator"], "straight")
     try:
@@ -208,12 +209,22 @@ def test_a_state_is_the_instance_as_it_was_at_fmi2GetFMUstate(knee_actuator, fmu
     first = fmu.getFMUstate()
     second = fmu.getFMUstate()                    # the first's snapshot is taken here
     serialized = fmu.serializeFMUstate(second)    # before any step
+    knee_actuator.set(zeta_cmd_left=999.0)        # a value set again: the snapshot first
+    _set_inputs(knee_actuator, 0.03)
     assert knee_actuator.get_reals(OUTPUTS) == list(expected[0])
     fmu.doStep(0.03, 1e-3)                        # takes the second's snapshot, then steps
     fmu.freeFMUstate(fmu.getFMUstate())           # never needed: no snapshot is taken
-    third = fmu.getFMUstate()                     # its snapshot: at the next set, before it
+    third = fmu.getFMUstate()          # its snapshot: in the next step, before the sets
     ours = _drive(knee_actuator, 0.03, 20, first=1)
     assert np.ptp(expected[:, 0]) > 1.0 and np.array_equal(ours, expected[1:])
+    stepped = []                       # the model's inputs are those set before the state
+    for set_again in (False, True):
+        fmu.setFMUstate(third)
+        if set_again:
+            _set_inputs(knee_actuator, 0.03)
+        fmu.doStep(0.031, 1e-3)
+        stepped.append(knee_actuator.get_reals(OUTPUTS))
+    assert stepped[0] == stepped[1]
     fmu.setFMUstate(third)
     assert np.array_equal(_drive(knee_actuator, 0.03, 20, first=1), expected[1:])
     fmu.freeFMUstate(third)

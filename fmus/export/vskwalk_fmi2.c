@@ -100,6 +100,7 @@ typedef struct {
     double time;                /* end of the last successful step */
     PyObject *strings;          /* keeps the last fmi2GetString results alive */
     struct State *deferred;     /* the state whose snapshot the next Python call takes */
+    Py_ssize_t n_pending_before;   /* while deferred: the pending values set before it */
 } Instance;
 
 /* fmi2GetFMUstate copies the values here at once and defers the slave's snapshot to the
@@ -269,20 +270,19 @@ static PyObject *python_value(Instance *ins, Py_ssize_t i)
     }
 }
 
-/* The values set and not yet handed over, as (indices, values), or None (GIL held). The
- * pending list is emptied: the caller hands it to Python in its next call. */
-static PyObject *take_pending(Instance *ins)
+/* The pending values [first, end) as (indices, values), or None (GIL held). */
+static PyObject *pending_tuple(Instance *ins, Py_ssize_t first, Py_ssize_t end)
 {
-    if (ins->n_pending == 0)
+    if (end == first)
         Py_RETURN_NONE;
-    PyObject *indices = PyTuple_New(ins->n_pending);
-    PyObject *values = PyTuple_New(ins->n_pending);
+    PyObject *indices = PyTuple_New(end - first);
+    PyObject *values = PyTuple_New(end - first);
     if (indices == NULL || values == NULL) {
         Py_XDECREF(indices);
         Py_XDECREF(values);
         return NULL;
     }
-    for (Py_ssize_t k = 0; k < ins->n_pending; k++) {
+    for (Py_ssize_t k = first; k < end; k++) {
         Py_ssize_t i = ins->pending[k];
         PyObject *index = PyLong_FromSsize_t(i), *value = python_value(ins, i);
         if (index == NULL || value == NULL) {
@@ -292,17 +292,29 @@ static PyObject *take_pending(Instance *ins)
             Py_DECREF(values);
             return NULL;      /* the values stay pending */
         }
-        PyTuple_SetItem(indices, k, index);
-        PyTuple_SetItem(values, k, value);
+        PyTuple_SetItem(indices, k - first, index);
+        PyTuple_SetItem(values, k - first, value);
     }
     PyObject *pending = PyTuple_Pack(2, indices, values);
     Py_DECREF(indices);
     Py_DECREF(values);
-    if (pending != NULL) {
-        for (Py_ssize_t k = 0; k < ins->n_pending; k++)
-            ins->is_pending[ins->pending[k]] = 0;
-        ins->n_pending = 0;
-    }
+    return pending;
+}
+
+static void clear_pending(Instance *ins)
+{
+    for (Py_ssize_t k = 0; k < ins->n_pending; k++)
+        ins->is_pending[ins->pending[k]] = 0;
+    ins->n_pending = 0;
+}
+
+/* The values set and not yet handed over, as (indices, values), or None (GIL held). The
+ * pending list is emptied: the caller hands it to Python in its next call. */
+static PyObject *take_pending(Instance *ins)
+{
+    PyObject *pending = pending_tuple(ins, 0, ins->n_pending);
+    if (pending != NULL)
+        clear_pending(ins);
     return pending;
 }
 
@@ -828,6 +840,20 @@ static int may_set(Instance *ins, fmi2ValueReference vr)
            || (ins->settable[vr] == SETTABLE_PARAMETER && !ins->initialized);
 }
 
+/* A set while a state is deferred: new values go after the state's (fmi2DoStep hands them
+ * to Python after taking its snapshot); a variable set again is the one case that needs
+ * the snapshot first (its value at fmi2GetFMUstate is about to be overwritten here). */
+static fmi2Status settle_deferred_for(Instance *ins, const fmi2ValueReference vr[],
+                                      size_t nvr, const char *function)
+{
+    if (ins->deferred == NULL)
+        return fmi2OK;
+    for (size_t k = 0; k < nvr; k++)
+        if (ins->is_pending[vr[k]])
+            return settle_deferred(ins, function);
+    return fmi2OK;
+}
+
 static void mark_pending(Instance *ins, Py_ssize_t i)
 {
     if (!ins->is_pending[i]) {
@@ -844,7 +870,7 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], si
     Instance *ins = (Instance *)c;
     fmi2Status status = check_references(ins, vr, nvr, TYPE_REAL, "fmi2SetReal");
     if (status == fmi2OK)
-        status = settle_deferred(ins, "fmi2SetReal");   /* the state is before this set */
+        status = settle_deferred_for(ins, vr, nvr, "fmi2SetReal");
     if (status != fmi2OK)
         return status;
     for (size_t k = 0; k < nvr; k++) {
@@ -867,7 +893,7 @@ static fmi2Status set_ints(Instance *ins, const fmi2ValueReference vr[], size_t 
 {
     fmi2Status status = check_references(ins, vr, nvr, type, function);
     if (status == fmi2OK)
-        status = settle_deferred(ins, function);   /* the state is before this set */
+        status = settle_deferred_for(ins, vr, nvr, function);
     if (status != fmi2OK)
         return status;
     for (size_t k = 0; k < nvr; k++) {
@@ -1005,12 +1031,27 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
         return fmi2Error;
     }
     PyGILState_STATE gil = PyGILState_Ensure();
-    struct State *deferred = ins->deferred;   /* its snapshot is taken in the step's call */
+    /* the deferred snapshot is taken in the step's call, between the values set before the
+     * state and those set after it */
+    struct State *deferred = ins->deferred;
     ins->deferred = NULL;
+    Py_ssize_t before = deferred != NULL ? ins->n_pending_before : ins->n_pending;
+    PyObject *pending = pending_tuple(ins, 0, before);
+    PyObject *later = pending ? pending_tuple(ins, before, ins->n_pending) : NULL;
     PyObject *t = PyFloat_FromDouble(currentCommunicationPoint);
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
-    PyObject *result = t && h ? call_slave(ins, ins->m_step, t, h,
-                                           deferred ? Py_True : Py_False) : NULL;
+    PyObject *result = NULL;
+    if (pending && later && t && h) {
+        clear_pending(ins);
+        result = PyObject_CallFunctionObjArgs(ins->m_step, pending, t, h,
+                                              deferred ? Py_True : Py_False, later, NULL);
+        PyObject *type, *value, *traceback;
+        PyErr_Fetch(&type, &value, &traceback);
+        flush_log_queue(ins);
+        PyErr_Restore(type, value, traceback);
+    }
+    Py_XDECREF(pending);
+    Py_XDECREF(later);
     Py_XDECREF(t);
     Py_XDECREF(h);
     if (deferred != NULL)
@@ -1135,6 +1176,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
         }
     }
     ins->deferred = state;
+    ins->n_pending_before = ins->n_pending;
     memcpy(state->reals, ins->reals, ins->n * sizeof(double));
     memcpy(state->ints, ins->ints, ins->n * sizeof(int));
     state->outputs_fresh = ins->outputs_fresh;
