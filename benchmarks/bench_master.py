@@ -61,7 +61,7 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> 
     from fmpy.fmi2 import FMU2Slave, fmi2FMUstate
     from orchestration.fmi import CTYPES, holds_outputs, unconverted_functions
     number, count = (float, int) if wrapped else (ctypes.c_double, ctypes.c_size_t)
-    fmus, readers, feedthrough_readers, holding = {}, {}, {}, {}
+    fmus, readers, feedthrough_readers, holding, slots = {}, {}, {}, {}, {}
     for component in system.components:
         path = str(system.fmu_path(component, fmu_dir))
         md = read_model_description(path)
@@ -86,16 +86,15 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> 
         feedthrough = {u.variable.name for u in md.outputs
                        if u.dependencies is None or u.dependencies}
         outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in CTYPES]
-        readers[component.name] = _readers(fmu, component.name, outputs, count)
-        feedthrough_readers[component.name] = _readers(
-            fmu, component.name, [v for v in outputs if v.name in feedthrough], count)
+        readers[component.name], feedthrough_readers[component.name] = _readers(
+            fmu, component.name, outputs, feedthrough, count, slots)
         holding[component.name] = holds_outputs(folder)
         fmus[component.name] = fmu
-    latest = {}
+    latest = [0] * len(slots)       # every output's last value, at its slot
     for name in system.ordering:
         _read(fmus[name].handle, readers[name], latest)
     setters = {name: _setters(fmu, [c for c in system.connections if c.target_instance == name],
-                              count) for name, fmu in fmus.items()}
+                              count, slots) for name, fmu in fmus.items()}
     order = [(fmus[n].handle, setters[n], readers[n], feedthrough_readers[n], holding[n],
               fmi2FMUstate(), fmus[n].call("fmi2GetFMUstate"), fmus[n].call("fmi2DoStep"))
              for n in system.ordering]
@@ -123,49 +122,61 @@ def bare_fmpy_loop(system, fmu_dir, stop_time: float, wrapped: bool = False) -> 
     return elapsed
 
 
-def _readers(fmu, instance: str, outputs: list, count) -> list:
-    """Per FMI type: (getter, value references, count, buffer, its memory, qualified names)."""
+def _readers(fmu, instance: str, outputs: list, feedthrough: set, count, slots: dict) -> tuple:
+    """(readers of every output, readers of the feedthrough ones): per FMI type (getter,
+    value references, count, buffer, its memory, the slice of the loop's flat list of
+    values it fills). Each type's feedthrough outputs come first, so that both fill one
+    slice; ``slots`` gets each output's position in the flat list."""
     from fmpy.fmi2 import fmi2ValueReference
     from orchestration.fmi import CTYPES
-    readers = []
+    readers, feedthrough_readers = [], []
     for fmi_type, (element, getter, _) in CTYPES.items():
-        group = [v for v in outputs if v.type == fmi_type]
-        if group:
-            memory = array.array("d" if fmi_type == "Real" else "i",
-                                 bytes(ctypes.sizeof(element) * len(group)))
-            readers.append((fmu.call(getter), (fmi2ValueReference * len(group))(
-                *[v.valueReference for v in group]), count(len(group)),
-                (element * len(group)).from_buffer(memory), memory,
-                [f"{instance}.{v.name}" for v in group]))
-    return readers
+        group = sorted((v for v in outputs if v.type == fmi_type),
+                       key=lambda v: v.name not in feedthrough)
+        for subset, into in ((group, readers),
+                             ([v for v in group if v.name in feedthrough], feedthrough_readers)):
+            if subset:
+                memory = array.array("d" if fmi_type == "Real" else "i",
+                                     bytes(ctypes.sizeof(element) * len(subset)))
+                first = slots.setdefault(f"{instance}.{subset[0].name}", len(slots))
+                into.append((fmu.call(getter), (fmi2ValueReference * len(subset))(
+                    *[v.valueReference for v in subset]), count(len(subset)),
+                    (element * len(subset)).from_buffer(memory), memory,
+                    slice(first, first + len(subset))))
+                for v in subset[1:]:
+                    slots.setdefault(f"{instance}.{v.name}", len(slots))
+    return readers, feedthrough_readers
 
 
-def _setters(fmu, connections: list, count) -> list:
-    """Per FMI type: (setter, value references, count, buffer, source names, last set)."""
+def _setters(fmu, connections: list, count, slots: dict) -> list:
+    """Per FMI type: (setter, value references, count, buffer, picker of the sources'
+    values from the flat list, last values set)."""
     from fmpy.fmi2 import fmi2ValueReference
     from orchestration.fmi import CTYPES
+    from plant.component import tuple_getter
     groups = []
     for fmi_type, (element, _, setter) in CTYPES.items():
         links = [c for c in connections if fmu.variables[c.target_variable].type == fmi_type]
         if links:
             groups.append([fmu.call(setter), (fmi2ValueReference * len(links))(
                 *[fmu.variables[c.target_variable].valueReference for c in links]),
-                count(len(links)), (element * len(links))(), [c.source for c in links], None])
+                count(len(links)), (element * len(links))(),
+                tuple_getter(tuple(slots[c.source] for c in links)), None])
     return groups
 
 
-def _read(handle, readers, latest: dict) -> None:
-    for getter, vrs, n, buffer, memory, names in readers:
+def _read(handle, readers, latest: list) -> None:
+    for getter, vrs, n, buffer, memory, into in readers:
         getter(handle, vrs, n, buffer)
-        latest.update(zip(names, memory.tolist()))
+        latest[into] = memory.tolist()
 
 
-def _set_changed(handle, groups, latest: dict) -> bool:
+def _set_changed(handle, groups, latest: list) -> bool:
     """Set each input group whose sources' latest values differ from those it was set to."""
     changed = False
     for group in groups:
-        setter, vrs, n, buffer, sources, last = group
-        values = [latest[s] for s in sources]
+        setter, vrs, n, buffer, pick, last = group
+        values = pick(latest)
         if values != last:
             buffer[:] = values
             setter(handle, vrs, n, buffer)
