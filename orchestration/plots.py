@@ -7,7 +7,7 @@ import numpy as np
 
 from plant.codes import LEGS, PHASE_DS, PHASE_FALLEN, PHASE_FLIGHT, PHASE_STOPPED
 
-from .biped_analysis import has_vsa_power, stiffness_law_ran, vlo_times
+from .biped_analysis import footfalls, has_vsa_power, stiffness_law_ran, vlo_times
 from .outputs import atomic_file
 from .results import CosimResult
 
@@ -87,15 +87,18 @@ def _vlo_lines(ax, result):
         ax.axvline(time, color="k", ls="--", lw=0.6)
 
 
-def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
+def plot_biped_figures(result: CosimResult, out_dir, hip_figure: str, title: str,
                        reference_window=None) -> list[Path]:
-    """The biped experiments' figures: hip height and speed with VLO lines (Figs. 11/12),
-    inputs and errors (Fig. 13), hip and VSA power (Fig. 14)."""
+    """The biped experiments' figures, named by the paper's figure numbers: hip height and
+    speed with VLO lines (``hip_figure``: fig11 passive, fig12 controlled), and where the
+    stiffness law ran, its inputs and errors (fig13) and the hip and VSA powers over the run
+    and over its last two strides (fig14, Fig. 14's scale); a passive run's powers go to
+    ``<hip_figure>_power.png``."""
     plt = _pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     d, t = result.data, result.data["time"]
-    paths = [out_dir / f"{prefix}_hip.png"]
+    paths = [out_dir / f"{hip_figure}.png"]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     a1.plot(t, d["plant.y"], lw=1.0)
     a1.set_ylabel("hip height y (m)")
@@ -111,8 +114,9 @@ def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
     fig.tight_layout()
     save_figure(fig, paths[0])
     plt.close(fig)
-    if stiffness_law_ran(d):
-        paths.append(out_dir / f"{prefix}_inputs_errors.png")
+    controlled = stiffness_law_ran(d)
+    if controlled:
+        paths.append(out_dir / "fig13.png")
         fig, axes = inputs_errors_figure(d, 100.0, "cm")
         axes[0].legend(fontsize=8)
         for ax in axes:
@@ -121,22 +125,30 @@ def plot_biped_figures(result: CosimResult, out_dir, prefix: str, title: str,
         fig.tight_layout()
         save_figure(fig, paths[-1])
         plt.close(fig)
-    paths.append(out_dir / f"{prefix}_power.png")
-    fig, ax = plt.subplots(figsize=(9, 4))
-    ax.plot(t, d["plant.hip_power"], lw=0.7, label="hip, mechanical τω")
-    ax.plot(t, d["plant.hip_power_elec"], lw=0.7, label="hip, electrical Vi")
+    paths.append(out_dir / ("fig14.png" if controlled else f"{hip_figure}_power.png"))
+    ff = footfalls(d)
+    zoom = (ff[-5][0], ff[-1][0]) if len(ff) >= 5 else (t[0], t[-1])   # 2 strides, 4 steps
+    fig, (whole, strides) = plt.subplots(2, 1, figsize=(9, 7))
     vsa = has_vsa_power(d)
-    if vsa:
-        for leg in LEGS:
-            ax.plot(t, d[f"actuator.power_stiffness_{leg}"], lw=0.6,
-                    label=f"VSA stiffness motor, {leg}")
-            ax.plot(t, d[f"actuator.power_equilibrium_{leg}"], lw=0.6,
-                    label=f"VSA equilibrium motor, {leg}")
-    ax.set_ylabel("power (W)")
-    ax.set_xlabel("time (s)")
-    ax.legend(fontsize=8)
-    _vlo_lines(ax, result)
-    ax.grid(alpha=0.3)
+    for ax, window in ((whole, (t[0], t[-1])), (strides, zoom)):
+        inside = (t >= window[0]) & (t <= window[1])
+        ax.plot(t[inside], d["plant.hip_power"][inside], lw=0.8, label="hip, mechanical τω")
+        ax.plot(t[inside], d["plant.hip_power_elec"][inside], lw=0.8,
+                label="hip, electrical Vi")
+        if vsa:
+            for leg in LEGS:
+                ax.plot(t[inside], d[f"actuator.power_stiffness_{leg}"][inside], lw=0.7,
+                        label=f"VSA stiffness motor, {leg}")
+                ax.plot(t[inside], d[f"actuator.power_equilibrium_{leg}"][inside], lw=0.7,
+                        label=f"VSA equilibrium motor, {leg}")
+        ax.set_xlim(*window)
+        ax.set_ylabel("power (W)")
+        ax.grid(alpha=0.3)
+        _vlo_lines(ax, result)
+    whole.set_title("the run", fontsize=9)
+    strides.set_title(f"the last two strides ({zoom[0]:.2f}-{zoom[1]:.2f} s)", fontsize=9)
+    strides.set_xlabel("time (s)")
+    whole.legend(fontsize=7, ncol=3)
     fig.suptitle("Fig. 14 analogue: hip and VSA (electrical) power" if vsa else
                  "Fig. 14 analogue: hip power (VSA power needs the vsaUT-II model: "
                  "--actuator vsa)")

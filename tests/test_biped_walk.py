@@ -189,13 +189,15 @@ def test_cli_biped_passive_monolithic(tmp_path, capsys):
                  str(tmp_path), "--json"]) == 0
     summary = _json.loads(capsys.readouterr().out)
     assert summary["steps"] >= 3 and summary["reference_fit"]["harmonics"] == 10
-    for name in ("results.csv", "events.csv", "reference.json", "summary.json"):
+    for name in ("results.csv", "events.csv", "reference.json", "summary.json", "fig11.png",
+                 "fig11_power.png"):
         assert (tmp_path / name).stat().st_size > 100
 
 
 def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference, fmu_dir):
     """`biped-walk` (vsaUT-II knees by default) reads a reference file, reports the three
-    powers of Fig. 14 after the first steps, and writes the system it mirrors."""
+    powers of Fig. 14 after the first steps, writes the system it mirrors and Figs. 12-14
+    (Fig. 14 with its last two strides)."""
     import json as _json
 
     from controller.references import reference_record
@@ -210,6 +212,8 @@ def test_cli_biped_walk_reports_hip_and_vsa_powers(tmp_path, capsys, reference, 
                 "vsa_equilibrium_power_max"):
         assert 0.0 < s[key] < 1000.0, key
     assert {"left", "right"} <= set(s["by_stance"])
+    for figure in ("fig12.png", "fig13.png", "fig14.png"):   # by the paper's numbers
+        assert (tmp_path / "walk" / figure).stat().st_size > 10_000, figure
     from orchestration.system import load_system
     system = load_system(tmp_path / "walk" / "system.json")
     system.check_fmus(fmu_dir)            # names, causalities and types match the FMUs
