@@ -185,16 +185,16 @@ def test_serialized_state_restores_bit_identically(knee_actuator):
 
 
 
-@pytest.mark.parametrize("mode", [0, 1])
+@pytest.mark.parametrize("parameters", [{}, {"tau": 0.02}, {"mode": 1}])
 def test_a_state_is_the_instance_as_it_was_at_fmi2GetFMUstate(knee_actuator, fmu_dir, unzipped,
-                                                              mode):
+                                                              parameters):
     """fmi2GetFMUstate copies the library's values at once and leaves the model's snapshot
     to the next call into Python (the step itself, in a master's loop; docs/fmus.md): with
     inputs set before it, a second state taken, outputs read, a state serialised before any
     step and another freed untouched in between, each state restored continues exactly as
     a run that took none; values set after a state go to the model after its snapshot (a
-    variable set again takes the snapshot first)."""
-    parameters = {"tau": 0.02} if mode == 0 else {"mode": 1}
+    variable set again takes the snapshot first), also where a read of feedthrough outputs
+    (the ideal actuator without lag) takes it."""
     straight = Instance(fmu_dir / "KneeActuator.fmu", unzipped["KneeActuator"], "straight")
     try:
         straight.initialize(**parameters)

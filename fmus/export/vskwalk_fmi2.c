@@ -320,6 +320,16 @@ static PyObject *take_pending(Instance *ins)
 
 static int take_deferred(Instance *ins);
 
+/* The slave's queued log messages to the host, a pending exception kept (the queue is read
+ * with none set; GIL held). */
+static void flush_log_keeping_error(Instance *ins)
+{
+    PyObject *type, *value, *traceback;
+    PyErr_Fetch(&type, &value, &traceback);
+    flush_log_queue(ins);
+    PyErr_Restore(type, value, traceback);
+}
+
 /* Call a slave method with the pending values first, then args (GIL held), after taking a
  * deferred snapshot. New reference. */
 static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObject *b,
@@ -333,10 +343,7 @@ static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObje
     /* a NULL a (or b, c) ends the argument list */
     PyObject *result = PyObject_CallFunctionObjArgs(method, pending, a, b, c, NULL);
     Py_DECREF(pending);
-    PyObject *type, *value, *traceback;
-    PyErr_Fetch(&type, &value, &traceback);   /* the queue is read with no exception set */
-    flush_log_queue(ins);
-    PyErr_Restore(type, value, traceback);
+    flush_log_keeping_error(ins);
     return result;
 }
 
@@ -349,7 +356,19 @@ static int take_deferred(Instance *ins)
     if (state == NULL)
         return 0;
     ins->deferred = NULL;
-    PyObject *snapshot = call_slave(ins, ins->m_get_state, NULL, NULL, NULL);
+    /* only the values set before the state go with it; those set after stay pending */
+    Py_ssize_t before = ins->n_pending_before;
+    PyObject *pending = pending_tuple(ins, 0, before);
+    if (pending == NULL)
+        return -1;      /* the values stay pending */
+    for (Py_ssize_t k = 0; k < before; k++)
+        ins->is_pending[ins->pending[k]] = 0;
+    memmove(ins->pending, ins->pending + before,
+            (size_t)(ins->n_pending - before) * sizeof ins->pending[0]);
+    ins->n_pending -= before;
+    PyObject *snapshot = PyObject_CallFunctionObjArgs(ins->m_get_state, pending, NULL);
+    Py_DECREF(pending);
+    flush_log_keeping_error(ins);
     if (snapshot == NULL)
         return -1;
     replace_reference(&state->state, snapshot);
@@ -1045,10 +1064,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
         clear_pending(ins);
         result = PyObject_CallFunctionObjArgs(ins->m_step, pending, t, h,
                                               deferred ? Py_True : Py_False, later, NULL);
-        PyObject *type, *value, *traceback;
-        PyErr_Fetch(&type, &value, &traceback);
-        flush_log_queue(ins);
-        PyErr_Restore(type, value, traceback);
+        flush_log_keeping_error(ins);
     }
     Py_XDECREF(pending);
     Py_XDECREF(later);
