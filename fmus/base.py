@@ -169,7 +169,11 @@ class ComponentSlave(Fmi2Slave):
         even when the step fails)."""
         self._apply(pending)
         if snapshot:
-            self._snapshot_before_step = self.component.get_state()
+            try:
+                self._snapshot_before_step = self.component.get_state()
+            except Exception as error:   # that state has none (setting it is refused)
+                self.log(f"fmi2GetFMUstate (its snapshot, taken in fmi2DoStep) failed: "
+                         f"{type(error).__name__}: {error}", Fmi2Status.error)
         self._apply(later)
         running = self.do_step(t, h)
         return running, self.component.current_outputs()

@@ -372,9 +372,12 @@ class Component:
                 self._awaiting_inputs, self.model_state())
 
     def set_state(self, state: tuple) -> None:
+        built = self.initialized
         values, self.time, self.initialized, self._pending, self._awaiting_inputs, model = state
         self.values[:] = values
-        self.restore_model_state(model)
+        if self.initialized and not built:   # a fresh instance (FMI: after fmi2Reset)
+            self.build()                     # the model of the restored parameters, then
+        self.restore_model_state(model)      # its state
 
     def _changed_parameters(self) -> str:
         changed = [v.name for i, v in enumerate(self.variables)

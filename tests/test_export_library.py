@@ -169,3 +169,34 @@ def test_a_parameter_is_fixed_after_initialisation(fmu_dir, unzipped):
     finally:
         plant.close()
     assert "parameter vx0 is fixed after initialisation" in plant.log
+
+
+def test_a_state_before_initialisation_fails_at_once_and_a_state_keeps_initialisation(
+        fmu_dir, unzipped):
+    """fmi2GetFMUstate before fmi2ExitInitializationMode takes its snapshot at once (the
+    model does not exist yet: fmi2Error there, and initialisation still works after it);
+    a state restored after fmi2Reset brings back an initialised instance, whose
+    parameters are fixed again."""
+    from fmpy.fmi1 import FMICallException
+
+    from fmu_host import Instance
+    actuator = Instance(fmu_dir / "KneeActuator.fmu", unzipped["KneeActuator"], name="early")
+    try:
+        actuator.fmu.setupExperiment(startTime=0.0)
+        actuator.fmu.enterInitializationMode()
+        with pytest.raises(FMICallException) as failure:
+            actuator.fmu.getFMUstate()
+        assert failure.value.status == 3
+        actuator.fmu.exitInitializationMode()       # not blocked by the failed state
+        actuator.fmu.doStep(0.0, 1e-3)
+        state = actuator.fmu.getFMUstate()
+        actuator.fmu.reset()
+        actuator.fmu.setFMUstate(state)
+        with pytest.raises(FMICallException):
+            actuator.set(tau=0.5)                   # fixed: the state is initialised
+        actuator.fmu.doStep(1e-3, 1e-3)
+        actuator.fmu.freeFMUstate(state)
+    finally:
+        actuator.close()
+    assert "fmi2GetFMUstate failed" in actuator.log
+    assert "parameter tau is fixed after initialisation" in actuator.log

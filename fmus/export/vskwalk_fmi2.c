@@ -111,7 +111,7 @@ typedef struct State {
     PyObject *state;            /* the slave's snapshot (NULL while deferred) */
     double *reals;
     int *ints;
-    int outputs_fresh, terminated;
+    int outputs_fresh, terminated, initialized, feedthrough;
     double time;
 } State;
 
@@ -347,9 +347,11 @@ static PyObject *call_slave(Instance *ins, PyObject *method, PyObject *a, PyObje
     return result;
 }
 
-/* Take the snapshot of the deferred state, if any (GIL held): the pending values go to
- * Python with it, as they would have at fmi2GetFMUstate. -1 with a Python exception set
- * (the state then has no snapshot). */
+/* Take the snapshot of the deferred state, if any (GIL held): the values set before the
+ * state go to Python with it, as they would have at fmi2GetFMUstate. A snapshot that fails
+ * is logged as that fmi2GetFMUstate's failure and leaves the state without one (setting it
+ * is then refused), not the call that took it; -1 only if the values could not be built
+ * (no memory), with a Python exception set. */
 static int take_deferred(Instance *ins)
 {
     struct State *state = ins->deferred;
@@ -369,9 +371,10 @@ static int take_deferred(Instance *ins)
     PyObject *snapshot = PyObject_CallFunctionObjArgs(ins->m_get_state, pending, NULL);
     Py_DECREF(pending);
     flush_log_keeping_error(ins);
-    if (snapshot == NULL)
-        return -1;
-    replace_reference(&state->state, snapshot);
+    if (snapshot == NULL)     /* the state has none (setting it is refused); the call goes on */
+        python_failure(ins, "fmi2GetFMUstate (its snapshot, taken at the next call)");
+    else
+        replace_reference(&state->state, snapshot);
     return 0;
 }
 
@@ -1053,7 +1056,6 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
     /* the deferred snapshot is taken in the step's call, between the values set before the
      * state and those set after it */
     struct State *deferred = ins->deferred;
-    ins->deferred = NULL;
     Py_ssize_t before = deferred != NULL ? ins->n_pending_before : ins->n_pending;
     PyObject *pending = pending_tuple(ins, 0, before);
     PyObject *later = pending ? pending_tuple(ins, before, ins->n_pending) : NULL;
@@ -1061,6 +1063,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
     PyObject *h = PyFloat_FromDouble(communicationStepSize);
     PyObject *result = NULL;
     if (pending && later && t && h) {
+        ins->deferred = NULL;
         clear_pending(ins);
         result = PyObject_CallFunctionObjArgs(ins->m_step, pending, t, h,
                                               deferred ? Py_True : Py_False, later, NULL);
@@ -1070,7 +1073,7 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint
     Py_XDECREF(later);
     Py_XDECREF(t);
     Py_XDECREF(h);
-    if (deferred != NULL)
+    if (deferred != NULL && ins->deferred == NULL)   /* (the call was made) */
         adopt_step_snapshot(ins, deferred);
     fmi2Status status = fmi2OK;
     /* (running, outputs): running False is the model's own end (a fall): the step is done,
@@ -1178,12 +1181,23 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
             return fmi2Error;
         }
     }
-    /* one deferred state at a time; a state given is overwritten */
-    if ((ins->deferred != NULL && ins->deferred != state) || state->state != NULL) {
+    /* one deferred state at a time; a state given is overwritten; before initialisation
+     * (rare, and a model may not have a state yet) the snapshot is taken at once */
+    if ((ins->deferred != NULL && ins->deferred != state) || state->state != NULL
+        || !ins->initialized) {
         PyGILState_STATE gil = PyGILState_Ensure();
         int failed = ins->deferred != state && take_deferred(ins) < 0;
+        PyObject *snapshot = NULL;
+        if (!failed && !ins->initialized) {
+            snapshot = call_slave(ins, ins->m_get_state, NULL, NULL, NULL);
+            failed = snapshot == NULL;
+        }
         fmi2Status status = failed ? python_failure(ins, "fmi2GetFMUstate") : fmi2OK;
-        Py_CLEAR(state->state);
+        if (!failed) {
+            if (ins->deferred == state)
+                ins->deferred = NULL;
+            replace_reference(&state->state, snapshot);   /* NULL: deferred below */
+        }
         PyGILState_Release(gil);
         if (failed) {
             if (*FMUstate == NULL)
@@ -1191,12 +1205,16 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
             return status;
         }
     }
-    ins->deferred = state;
-    ins->n_pending_before = ins->n_pending;
+    if (state->state == NULL) {
+        ins->deferred = state;
+        ins->n_pending_before = ins->n_pending;
+    }
     memcpy(state->reals, ins->reals, ins->n * sizeof(double));
     memcpy(state->ints, ins->ints, ins->n * sizeof(int));
     state->outputs_fresh = ins->outputs_fresh;
     state->terminated = ins->terminated;
+    state->initialized = ins->initialized;
+    state->feedthrough = ins->feedthrough;
     state->time = ins->time;
     *FMUstate = state;
     return fmi2OK;
@@ -1226,6 +1244,8 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
         memcpy(ins->ints, state->ints, ins->n * sizeof(int));
         ins->outputs_fresh = state->outputs_fresh;
         ins->terminated = state->terminated;
+        ins->initialized = state->initialized;
+        ins->feedthrough = state->feedthrough;
         ins->time = state->time;
     }
     Py_XDECREF(result);
@@ -1250,11 +1270,11 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     return fmi2OK;
 }
 
-/* Serialized: [int64 n][int32 outputs_fresh, terminated][double time][n doubles][n int32]
- * [the slave's bytes]. */
+/* Serialized: [int64 n][int32 outputs_fresh, terminated, initialized, feedthrough][double time]
+ * [n doubles][n int32][the slave's bytes]. */
 static size_t header_size(Instance *ins)
 {
-    return sizeof(int64_t) + 2 * sizeof(int32_t) + sizeof(double)
+    return sizeof(int64_t) + 4 * sizeof(int32_t) + sizeof(double)
            + ins->n * (sizeof(double) + sizeof(int32_t));
 }
 
@@ -1273,7 +1293,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUst
 {
     Instance *ins = (Instance *)c;
     State *state = (State *)FMUstate;
-    if (state != NULL && settle_deferred(ins, "fmi2SerializedFMUstateSize") != fmi2OK)
+    if (state != NULL && state == ins->deferred && settle_deferred(ins, "fmi2SerializedFMUstateSize") != fmi2OK)
         return fmi2Error;
     if (state == NULL || state->state == NULL) {
         log_format(ins, fmi2Error, "fmi2SerializedFMUstateSize: no FMU state");
@@ -1296,7 +1316,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
 {
     Instance *ins = (Instance *)c;
     State *state = (State *)FMUstate;
-    if (state != NULL && settle_deferred(ins, "fmi2SerializeFMUstate") != fmi2OK)
+    if (state != NULL && state == ins->deferred && settle_deferred(ins, "fmi2SerializeFMUstate") != fmi2OK)
         return fmi2Error;
     if (state == NULL || state->state == NULL) {
         log_format(ins, fmi2Error, "fmi2SerializeFMUstate: no FMU state");
@@ -1314,7 +1334,8 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
     } else {
         char *p = serializedState;
         int64_t n = ins->n;
-        int32_t flags[2] = {state->outputs_fresh, state->terminated};
+        int32_t flags[4] = {state->outputs_fresh, state->terminated, state->initialized,
+                            state->feedthrough};
         memcpy(p, &n, sizeof n); p += sizeof n;
         memcpy(p, flags, sizeof flags); p += sizeof flags;
         memcpy(p, &state->time, sizeof(double)); p += sizeof(double);
@@ -1356,7 +1377,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
         return fmi2Error;
     }
     const char *p = serializedState + sizeof n;
-    int32_t flags[2];
+    int32_t flags[4];
     memcpy(flags, p, sizeof flags); p += sizeof flags;
     memcpy(&state->time, p, sizeof(double)); p += sizeof(double);
     memcpy(state->reals, p, ins->n * sizeof(double)); p += ins->n * sizeof(double);
@@ -1368,6 +1389,8 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
     }
     state->outputs_fresh = flags[0];
     state->terminated = flags[1];
+    state->initialized = flags[2];
+    state->feedthrough = flags[3];
     PyGILState_STATE gil = PyGILState_Ensure();
     PyObject *payload = PyBytes_FromStringAndSize(p, (Py_ssize_t)(size - header_size(ins)));
     state->state = payload ? PyObject_CallFunctionObjArgs(ins->m_deserialize, payload, NULL) : NULL;
@@ -1385,6 +1408,8 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
         memcpy(old->ints, state->ints, ins->n * sizeof(int));
         old->outputs_fresh = state->outputs_fresh;
         old->terminated = state->terminated;
+        old->initialized = state->initialized;
+        old->feedthrough = state->feedthrough;
         old->time = state->time;
         free_state(state);
     } else {
