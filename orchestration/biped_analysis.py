@@ -54,9 +54,37 @@ def footfalls(data, min_air: float = 0.1):
     return out
 
 
+IMPACT_WINDOW = 0.03   # s after a touch-down searched for its peak normal force
+
+
+def touchdown(data, i: int, leg: int, t_next: float) -> dict:
+    """The touch-down of ``leg`` at sample ``i`` (its first sample in contact): the landing
+    leg's angle of attack alpha and the other (stance) leg's, in degrees (alpha: the
+    hip-to-foot line to the ground ahead, docs/biped.md); the double support that follows
+    (until the other foot leaves the ground, 0 if it was not on it; s), the foot's vertical
+    speed just before contact (m/s) and the peak sum of the normal forces over the double
+    support and the ``IMPACT_WINDOW`` after the touch-down, in body weights."""
+    t = data["time"]
+    land, other = LEGS[leg], LEGS[1 - leg]
+    contact = data[f"plant.contact_{other}"]
+    end = i
+    while end < len(t) - 1 and contact[end] and t[end] < t_next:
+        end += 1
+    impact = (t >= t[i]) & (t <= max(t[end], t[i] + IMPACT_WINDOW))
+    plant = BipedParams()   # the paper's robot (as the Froude number below)
+    weight = plant.m_total * plant.g
+    foot_y = data[f"plant.foot_y_{land}"]
+    return {"alpha_td_deg": math.degrees(float(data[f"plant.alpha_{land}"][i])),
+            "alpha_stance_td_deg": math.degrees(float(data[f"plant.alpha_{other}"][i])),
+            "double_support": float(t[end] - t[i]) if contact[i] else 0.0,
+            "foot_speed_td": float((foot_y[i] - foot_y[i - 1]) / (t[i] - t[i - 1])),
+            "impact_peak_bw": float(np.max(data["plant.Fn_left"][impact]
+                                           + data["plant.Fn_right"][impact]) / weight)}
+
+
 def step_table(data) -> list[dict]:
     """Per step (footfall to footfall): duration, length, average speed, stance leg,
-    VLO height and speed, energy at the start."""
+    VLO height and speed, energy at the start, and its touch-down (:func:`touchdown`)."""
     ff = footfalls(data)
     t = data["time"]
     rows = []
@@ -65,7 +93,8 @@ def step_table(data) -> list[dict]:
         seg = data[i0:i1 + 1]
         vlo = [tv for tv, _ in vlo_times(seg)]
         j = np.searchsorted(seg["time"], vlo[0]) if vlo else None
-        rows.append({"t_start": t0, "t_end": t1, "stance": LEGS[leg],
+        rows.append({**touchdown(data, int(i0), leg, t1), "t_start": t0, "t_end": t1,
+                     "stance": LEGS[leg],
                      "length": c1 - c0, "duration": t1 - t0,
                      "speed_avg": float((seg["plant.x"][-1] - seg["plant.x"][0]) / (t1 - t0)),
                      "vlo_y": float(seg["plant.y"][j]) if j is not None else math.nan,
@@ -132,6 +161,14 @@ def summarize(result: CosimResult, reference_report: dict | None = None,
         e = np.array([st["E_total_start"] for st in steps[-10:]])
         out["last10_footfall_energy_drift"] = float(max(np.ptp(e[0::2]), np.ptp(e[1::2])))
     if len(steps) > skip_steps:
+        after = steps[skip_steps:]
+        out.update(   # the touch-downs after the first steps (issue 13's measures)
+            touchdown_alpha_deg=[round(st["alpha_td_deg"], 2) for st in after],
+            touchdown_stance_alpha_deg=[round(st["alpha_stance_td_deg"], 2) for st in after],
+            double_support_share_min=float(min(st["double_support"] / st["duration"]
+                                               for st in after)),
+            impact_peak_bw_max=float(max(st["impact_peak_bw"] for st in after)),
+            foot_speed_td_mean=float(np.mean([st["foot_speed_td"] for st in after])))
         t0 = steps[skip_steps]["t_start"]
         t1 = steps[-1]["t_end"]
         w = d[(d["time"] >= t0) & (d["time"] <= t1)]
@@ -221,6 +258,13 @@ def format_summary(name: str, s: dict) -> str:
                      f"{s['last10_froude']:.3f}), stride-speed variation "
                      f"{100 * s['last10_stride_variation']:.2f} %, energy at same-leg "
                      f"footfalls within {s['last10_footfall_energy_drift']:.3f} J")
+    if "touchdown_alpha_deg" in s:
+        alpha, stance = s["touchdown_alpha_deg"], s["touchdown_stance_alpha_deg"]
+        lines.append(f"  after step {k}, touch-downs: alpha {min(alpha):.1f}-{max(alpha):.1f} "
+                     f"deg with the stance leg at {min(stance):.1f}-{max(stance):.1f} deg, "
+                     f"double support >= {100 * s['double_support_share_min']:.1f} % of a step, "
+                     f"peak normal force {s['impact_peak_bw_max']:.2f} body weights, foot "
+                     f"speed {s['foot_speed_td_mean']:.2f} m/s")
     lines.append(f"  max |hip power| {s['max_abs_hip_power']:.1f} W (electrical "
                  f"{s['max_abs_hip_power_elec']:.1f} W), max |hip torque| "
                  f"{s['max_abs_hip_torque']:.1f} N m")

@@ -264,3 +264,22 @@ def test_the_shipped_biped_walk_system_is_the_experiment(fmu_dir, reference):
                               vsa=bw.KNEE_ACTUATORS["vsa"])
     for name in ("plant.x", "plant.y", "controller.zeta_cmd_left", "controller.hip_torque_cmd"):
         assert np.array_equal(ours[name], experiment[name]), name
+
+
+def test_touchdowns_are_measured_at_the_first_sample_in_contact(passive):
+    """Issue 13's touch-down measures (orchestration.biped_analysis.touchdown): alpha of the
+    landing leg at its first sample in contact, the double support the plant's own phase
+    output shows after it, a downward foot and a load above the body weight at impact."""
+    from orchestration.biped_analysis import step_table
+    from plant.codes import PHASE_DS
+    d = passive.data
+    t = d["time"]
+    rows = step_table(d)
+    assert len(rows) >= 4
+    for row in rows:
+        i = int(np.searchsorted(t, row["t_start"]))
+        assert d[f"plant.contact_{row['stance']}"][i] and not d[f"plant.contact_{row['stance']}"][i - 1]
+        assert row["alpha_td_deg"] == pytest.approx(math.degrees(d[f"plant.alpha_{row['stance']}"][i]))
+        ds = np.flatnonzero(d["plant.phase"][i:] != PHASE_DS)[0]      # samples in DS from i
+        assert row["double_support"] == pytest.approx(t[i + ds] - t[i])
+        assert row["foot_speed_td"] < 0.0 and row["impact_peak_bw"] > 1.0
