@@ -391,6 +391,11 @@ class BipedController:
     def __deepcopy__(self, memo):
         return self.__copy__()
 
+    def __reduce__(self):
+        """Pickled through the constructor, so that the kernel data suit the unpickling
+        process (compiled or not), with the state."""
+        return _restored, (self.params, self.reference, self.state.tolist())
+
     phase = property(lambda self: int(self.state[S_PHASE]), doc="0 until the first sample")
     stance = property(lambda self: int(self.state[S_STANCE]),
                       doc="SS stance / DS trailing / flight: the leg last in contact")
@@ -436,3 +441,9 @@ class BipedController:
                        self.state, out, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
                        alpha_right, c_left, c_right, bool(contact_left), bool(contact_right))
         return out
+
+
+def _restored(params: BipedControlParams, reference, state: list) -> BipedController:
+    controller = BipedController(params, reference)
+    controller.state[:] = state
+    return controller

@@ -408,12 +408,12 @@ class _Master:
     def _save_states(self) -> list:
         """Every instance's state, each taken into the one of the step before (FMI lets a
         state be overwritten: no allocation and no free per step); freed by _finish."""
-        kept = self._step_states or [(instance, None) for instance in self.instances]
-        self._step_states = []
-        for instance, state in kept:
-            self.active = instance
-            self._step_states.append((instance, instance.get_state(state)))
-        return self._step_states
+        if not self._step_states:
+            self._step_states = [(instance, None) for instance in self.instances]
+        for k, (instance, state) in enumerate(self._step_states):   # in place: a failure
+            self.active = instance                                   # keeps the others
+            self._step_states[k] = (instance, instance.get_state(state))
+        return list(self._step_states)
 
     def _restore_states(self, snapshot) -> None:
         for instance, state in snapshot:
@@ -423,7 +423,7 @@ class _Master:
     @staticmethod
     def _free_states(snapshot) -> None:
         for instance, state in snapshot:
-            if instance.failed_status != FATAL:
+            if state is not None and instance.failed_status != FATAL:
                 try:
                     instance.free_state(state)
                 except Exception:  # best-effort cleanup must never raise

@@ -375,9 +375,10 @@ class Component:
         built = self.initialized
         values, self.time, self.initialized, self._pending, self._awaiting_inputs, model = state
         self.values[:] = values
-        if self.initialized and not built:   # a fresh instance (FMI: after fmi2Reset)
-            self.build()                     # the model of the restored parameters, then
-        self.restore_model_state(model)      # its state
+        if self.initialized and not built:   # a fresh instance (FMI: after fmi2Reset):
+            self.build()                     # the model of the restored parameters
+            self.values[:] = values          # (build may write outputs), then its state
+        self.restore_model_state(model)
 
     def _changed_parameters(self) -> str:
         changed = [v.name for i, v in enumerate(self.variables)

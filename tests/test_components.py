@@ -224,3 +224,44 @@ def test_two_processes_share_one_build_of_the_cache(tmp_path):
             assert archive.testzip() is None and "modelDescription.xml" in archive.namelist()
     assert sorted(p.name for p in folder.iterdir()) == [".lock", "KneeActuator.fmu",
                                                         "SslipPlant.fmu"]
+
+
+def test_a_state_restored_into_a_fresh_component_is_the_state():
+    """A state set into a fresh instance (FMI: after fmi2Reset) rebuilds the model from the
+    restored parameters and keeps every value of the state, outputs the build would write
+    included (SslipPlant's event_time, the master's event hint)."""
+    plant = SslipPlantComponent()
+    plant.setup(0.0)
+    plant.initialize()
+    k = 0
+    while math.isnan(plant["event_time"]):
+        plant.do_step(k * 1e-3, 1e-3)
+        plant.current_outputs()
+        k += 1
+    state = plant.get_state()
+    fresh = SslipPlantComponent()
+    fresh.set_state(state)
+    assert fresh.values == plant.values and fresh.time == plant.time
+    fresh.do_step(fresh.time, 1e-3)
+    plant.do_step(plant.time, 1e-3)
+    assert fresh.current_outputs() == plant.current_outputs()
+
+
+def test_a_biped_controller_pickles_through_its_constructor():
+    """The controller's kernel data are rebuilt where it is unpickled (compiled or plain
+    Python there); its state travels with it and it samples as the original does."""
+    import copy
+    import pickle
+
+    from controller.biped_controller import BipedControlParams, BipedController
+    from controller.components import DEFAULT_BIPED_REFERENCE
+    from controller.references import read_reference_file
+    controller = BipedController(BipedControlParams(), read_reference_file(DEFAULT_BIPED_REFERENCE))
+    controller.start_single_support(1, 1.3, -0.45, 0.2)
+    inputs = (0.25, 0.97, 0.7, -0.05, 0.4, 2.0, 1.2, 1.5, 0.1, 0.2, False, True)
+    twin = pickle.loads(pickle.dumps(controller))
+    assert np.array_equal(twin.state, controller.state, equal_nan=True)
+    assert twin._kernel_params is not controller._kernel_params
+    ours, theirs = copy.copy(controller).update_from(*inputs), twin.update_from(*inputs)
+    assert np.array_equal(np.array(list(vars(ours).values()), float),
+                          np.array(list(vars(theirs).values()), float), equal_nan=True)
