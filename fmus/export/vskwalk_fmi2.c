@@ -1161,6 +1161,29 @@ static void free_state(State *state)
     free(state);
 }
 
+/* The library's values into a state (keep_values) and back (restore_values). */
+static void keep_values(State *state, const Instance *ins)
+{
+    memcpy(state->reals, ins->reals, ins->n * sizeof(double));
+    memcpy(state->ints, ins->ints, ins->n * sizeof(int));
+    state->outputs_fresh = ins->outputs_fresh;
+    state->terminated = ins->terminated;
+    state->initialized = ins->initialized;
+    state->feedthrough = ins->feedthrough;
+    state->time = ins->time;
+}
+
+static void restore_values(Instance *ins, const State *state)
+{
+    memcpy(ins->reals, state->reals, ins->n * sizeof(double));
+    memcpy(ins->ints, state->ints, ins->n * sizeof(int));
+    ins->outputs_fresh = state->outputs_fresh;
+    ins->terminated = state->terminated;
+    ins->initialized = state->initialized;
+    ins->feedthrough = state->feedthrough;
+    ins->time = state->time;
+}
+
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Instance *ins = (Instance *)c;
@@ -1209,13 +1232,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
         ins->deferred = state;
         ins->n_pending_before = ins->n_pending;
     }
-    memcpy(state->reals, ins->reals, ins->n * sizeof(double));
-    memcpy(state->ints, ins->ints, ins->n * sizeof(int));
-    state->outputs_fresh = ins->outputs_fresh;
-    state->terminated = ins->terminated;
-    state->initialized = ins->initialized;
-    state->feedthrough = ins->feedthrough;
-    state->time = ins->time;
+    keep_values(state, ins);
     *FMUstate = state;
     return fmi2OK;
 }
@@ -1240,13 +1257,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
         status = python_failure(ins, "fmi2SetFMUstate");
         ins->outputs_fresh = 0;
     } else {
-        memcpy(ins->reals, state->reals, ins->n * sizeof(double));
-        memcpy(ins->ints, state->ints, ins->n * sizeof(int));
-        ins->outputs_fresh = state->outputs_fresh;
-        ins->terminated = state->terminated;
-        ins->initialized = state->initialized;
-        ins->feedthrough = state->feedthrough;
-        ins->time = state->time;
+        restore_values(ins, state);
     }
     Py_XDECREF(result);
     PyGILState_Release(gil);
@@ -1403,14 +1414,10 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
         State *old = (State *)*FMUstate;
         if (ins->deferred == old)
             ins->deferred = NULL;
-        replace_reference(&old->state, state->state);
-        memcpy(old->reals, state->reals, ins->n * sizeof(double));
-        memcpy(old->ints, state->ints, ins->n * sizeof(int));
-        old->outputs_fresh = state->outputs_fresh;
-        old->terminated = state->terminated;
-        old->initialized = state->initialized;
-        old->feedthrough = state->feedthrough;
-        old->time = state->time;
+        State swapped = *old;           /* the new contents into the given state */
+        *old = *state;
+        *state = swapped;
+        Py_CLEAR(state->state);         /* and the old ones freed */
         free_state(state);
     } else {
         *FMUstate = state;
