@@ -202,6 +202,36 @@ def cmd_gait_map(args):
     return 0
 
 
+# --- vskwalk stability --------------------------------------------------------------------
+def add_stability_args(p: argparse.ArgumentParser):
+    from .stability import GAITS
+    p.add_argument("--gait", choices=sorted(GAITS), default="slow",
+                   help="S-SLIP gait (Sec. IV's slow or fast natural gait)")
+    p.add_argument("--step", type=number(STEP_RANGE), default=1e-3,
+                   help="communication step h of the sampled-data controller (s)")
+    p.add_argument("--output", type=Path, default=None,
+                   help="folder for stability.json and the convergence figure")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+@command("stability", "Floquet multipliers at VLO (open and closed loop) and the gait "
+                      "sensitivity norm of an S-SLIP gait")
+def cmd_stability(args):
+    from .stability import format_report, stability
+
+    if args.output is not None:
+        check_output_dir("--output", args.output)
+    report = stability(args.gait, args.step)
+    if args.output is not None:
+        from .outputs import write_json
+        from .plots import plot_stability_convergence
+        with output_lock("--output", args.output):
+            write_json(args.output / "stability.json", report)
+            plot_stability_convergence(report, args.output / "stability_convergence.png")
+    print(json_text(report, indent=2) if args.json else format_report(report))
+    return 0
+
+
 # --- FMUs and co-simulation ---------------------------------------------------------------
 SYSTEMS_DIR = Path(__file__).resolve().parent / "systems"
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -472,7 +502,7 @@ def cmd_biped_walk(args):
 ARGUMENTS = {"gait": add_gait_args, "gait-map": add_gait_map_args,
              "build-fmus": add_build_args, "cosim": add_cosim_args, "export-ssp": add_ssp_args,
              "gait-switch": add_gait_switch_args, "biped-passive": add_biped_args,
-             "biped-walk": add_biped_args}
+             "biped-walk": add_biped_args, "stability": add_stability_args}
 
 
 def build_parser() -> argparse.ArgumentParser:

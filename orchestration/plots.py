@@ -156,3 +156,27 @@ def plot_biped_figures(result: CosimResult, out_dir, hip_figure: str, title: str
     save_figure(fig, paths[-1])
     plt.close(fig)
     return paths
+
+
+def plot_stability_convergence(report: dict, path: Path) -> None:
+    """Moduli of the closed-loop multipliers against the finite-difference perturbation δ
+    (orchestration.stability.convergence), with the continuous-time law's as lines."""
+    plt = _pyplot()
+    rows = report["convergence"]
+    deltas = [row["delta"] for row in rows]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for i, colour in enumerate(("tab:blue", "tab:orange", "tab:green")):
+        ax.loglog(deltas, [row["moduli"][i] for row in rows], "o-", color=colour, ms=4,
+                  label=f"|λ{i + 1}| sampled-data, h = {report['step'] * 1e3:g} ms")
+        continuous = report["continuous_moduli"][i]
+        if continuous > 0:
+            ax.axhline(continuous, color=colour, ls="--", lw=0.8,
+                       label=f"|λ{i + 1}| continuous-time")
+    ax.axvline(report["delta"], color="gray", lw=0.8, ls=":", label="δ reported")
+    ax.set_xlabel("perturbation δ (units L0, √(g L0))")
+    ax.set_ylabel("|closed-loop multiplier|")
+    ax.set_title(f"{report['gait']} gait: closed-loop multipliers at VLO")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    save_figure(fig, path)
+    plt.close(fig)

@@ -192,10 +192,17 @@ def floquet_multipliers(system: GaitSystem, z) -> tuple[complex, complex]:
     jac = _map_jacobian(system, np.asarray(z, float), base)
     if jac is None:
         return (complex(math.nan), complex(math.nan))
+    return energy_surface_multipliers(system, z, jac[:3])
+
+
+def energy_surface_multipliers(system: GaitSystem, z, jac) -> tuple[complex, complex]:
+    """The two eigenvalues of a 3×3 Jacobian ``jac`` of the VLO map at ``z`` restricted to
+    the plane ker ∇H̃ (see :func:`floquet_multipliers`), larger modulus first."""
+    z = np.asarray(z, float)
     grad = np.array([(energy_n(system, z + d) - energy_n(system, z - d)) / (2 * FD_STEP)
                      for d in np.eye(3) * FD_STEP])
     basis = np.linalg.svd(grad[None, :])[2][1:].T   # 3×2, orthonormal, ⟂ ∇H̃
-    eig = np.linalg.eigvals(basis.T @ jac[:3] @ basis)
+    eig = np.linalg.eigvals(basis.T @ np.asarray(jac, float) @ basis)
     eig = sorted(eig, key=lambda e: (-abs(e), -e.imag))
     return complex(eig[0]), complex(eig[1])
 

@@ -1,0 +1,95 @@
+"""Stability of the S-SLIP gaits (orchestration.stability): multipliers checked against an
+independent formulation, the nonlinear map, the h → 0 limit and each other."""
+import json
+
+import numpy as np
+import pytest
+
+from orchestration.cli import main
+from orchestration.stability import (DISTURBANCES, GAITS, ClosedLoopMap, fixed_point,
+                                     gait_sensitivity_norm, linearise, open_loop_multipliers,
+                                     open_loop_multipliers_ivp)
+
+
+@pytest.mark.parametrize("gait", sorted(GAITS))
+def test_open_loop_multipliers_agree_with_a_solve_ivp_map(gait):
+    kernel = open_loop_multipliers(GAITS[gait])
+    ivp = open_loop_multipliers_ivp(GAITS[gait])
+    assert np.max(np.abs(np.array(kernel) - np.array(ivp))) < 1e-6
+    assert max(abs(m) for m in kernel) > 1.0          # the natural gaits are unstable
+
+
+@pytest.fixture(scope="module", params=sorted(GAITS))
+def closed_loop(request):
+    step_map = ClosedLoopMap(GAITS[request.param])
+    z = fixed_point(step_map, step_map.natural_vlo, step_map.scale)
+    return step_map, z, linearise(step_map, z, step_map.scale)
+
+
+def test_the_controller_makes_each_gait_stable(closed_loop):
+    step_map, z, lin = closed_loop
+    assert max(abs(m) for m in lin.multipliers) < 0.9
+    # and the gait it stabilises is the natural one, to within the sampling's effect
+    assert np.max(np.abs((z - step_map.natural_vlo) / step_map.scale)) < 1e-3
+
+
+def test_iterating_the_map_reaches_the_newton_fixed_point(closed_loop):
+    step_map, z, lin = closed_loop
+    rate = max(abs(m) for m in lin.multipliers)
+    state = step_map.natural_vlo
+    steps = int(np.ceil(np.log(1e-11) / np.log(rate))) + 5
+    for _ in range(steps):
+        state = step_map(state).z
+    assert np.max(np.abs((state - z) / step_map.scale)) < 1e-9
+
+
+def test_multipliers_are_on_their_plateau_at_the_reported_perturbation(closed_loop):
+    step_map, z, lin = closed_loop
+    smaller = linearise(step_map, z, step_map.scale, delta=1e-7)
+    assert np.max(np.abs(np.array(smaller.multipliers) - np.array(lin.multipliers))) < 1e-4
+
+
+def test_the_gait_sensitivity_norm_is_that_of_the_nonlinear_response(closed_loop):
+    """The linearised norm against the steps of the nonlinear map after a small push and a
+    small step down of the ground, both relative to their size."""
+    step_map, z, lin = closed_loop
+    base = step_map(z)
+    for name, direction in DISTURBANCES.items():
+        size = 1e-4 * float(direction @ step_map.scale)
+        state, total = z + size * direction, 0.0
+        for _ in range(40):
+            step = step_map(state)
+            total += ((step.period - base.period) / size) ** 2
+            total += ((step.step_length - base.step_length) / size) ** 2
+            state = step.z
+        assert np.sqrt(total) == pytest.approx(gait_sensitivity_norm(lin, direction), rel=0.02)
+
+
+def test_sampled_multipliers_approach_the_continuous_law_as_h_shrinks():
+    """First order in h (the hold): each halving of h about halves the distance."""
+    spec = GAITS["fast"]
+    continuous = ClosedLoopMap(spec, controller="continuous")
+    z = fixed_point(continuous, continuous.natural_vlo, continuous.scale)
+    limit = linearise(continuous, z, continuous.scale).multipliers[0]
+    distances = []
+    for h in (1e-3, 5e-4, 2.5e-4):
+        sampled = ClosedLoopMap(spec, step=h)
+        zh = fixed_point(sampled, sampled.natural_vlo, sampled.scale)
+        distances.append(abs(linearise(sampled, zh, sampled.scale).multipliers[0] - limit))
+    assert distances[0] > distances[1] > distances[2]
+    assert distances[2] < 0.5 * distances[0]
+
+
+def test_cli_prints_the_multipliers_as_pairs(capsys, tmp_path):
+    assert main(["stability", "--gait", "slow", "--json", "--output", str(tmp_path)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("open_loop_multipliers", "closed_loop_multipliers"):
+        assert all(len(pair) == 2 for pair in report[key])
+    assert set(report["gait_sensitivity_norm"]) == {"push", "terrain"}
+    assert json.loads((tmp_path / "stability.json").read_text()) == report
+    assert (tmp_path / "stability_convergence.png").stat().st_size > 0
+
+
+def test_cli_refuses_an_unknown_gait(capsys):
+    assert main(["stability", "--gait", "medium"]) == 2
+    assert "--gait" in capsys.readouterr().err
