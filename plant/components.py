@@ -27,6 +27,7 @@ from .codes import LEGS, PHASE_FALLEN
 from .ideal_actuator import (IDEAL_ACTUATOR_RANGES, IdealActuatorParams, IdealKneeActuator,
                              clip_stiffness)
 from .params import (ALPHA0_RANGE, PAPER_SSLIP, SLOW_GAIT_START, SSLIP_RANGES, VLO_START_RANGES,
+                     PUSH_RANGES,
                      SslipParams)
 from .sslip import SOLVER_RANGES as SSLIP_SOLVER_RANGES
 from .sslip import STANCE_LEG_RANGE, SslipSimulator
@@ -114,6 +115,11 @@ class SslipPlantComponent(Component):
              1e-12, valid=SSLIP_SOLVER_RANGES["atol"]),
         integer("stance_leg0", PARAMETER, "initial stance leg: 0 left, 1 right", 0,
                 valid=STANCE_LEG_RANGE),
+        real("push_time", PARAMETER, "s", "time of a horizontal push on the hip (with "
+             "push_impulse), >= 0", 0.0, valid=PUSH_RANGES["push_time"]),
+        real("push_impulse", PARAMETER, "N.s", "impulse of that push, forward positive: the "
+             "hip's speed jumps by push_impulse / m at push_time; 0: no push", 0.0,
+             valid=PUSH_RANGES["push_impulse"]),
         *(real(f"zeta_{leg}", INPUT, "N.m/rad",
                f"actual {leg} knee stiffness zeta0 + u, > 0 (Sec. III)", _S.zeta0)
           for leg in LEGS),
@@ -161,7 +167,15 @@ class SslipPlantComponent(Component):
             return self._stopped()
         v = self.values
         sim.set_inputs(v[_SSLIP_ZETA_L], v[_SSLIP_ZETA_R], v[_SSLIP_ALPHA0_NEXT])
-        events = sim.advance(t + h)
+        push_time = v[_SSLIP_PUSH_TIME]
+        if v[_SSLIP_PUSH_IMPULSE] != 0.0 and t < push_time <= t + h:
+            # a step over the push time (again after a rollback: the rule has no state)
+            events = sim.advance(push_time)
+            if sim.running:
+                sim.push(v[_SSLIP_PUSH_IMPULSE])
+                events += sim.advance(t + h)
+        else:
+            events = sim.advance(t + h)
         v[_SSLIP_EVENT_TIME] = events[-1].time if events else math.nan
         return True if sim.running else self._stopped()
 
@@ -221,8 +235,9 @@ class OutputMap:
 
 _SSLIP_OUTPUTS = OutputMap(SslipPlantComponent, OUTPUT_NAMES)
 _SSLIP_FEEDTHROUGH = OutputMap(SslipPlantComponent, OUTPUT_NAMES, feedthrough_only=True)
-_SSLIP_ZETA_L, _SSLIP_ZETA_R, _SSLIP_ALPHA0_NEXT, _SSLIP_EVENT_TIME = (
-    SslipPlantComponent.index[name] for name in (*_ZETA_INPUTS, "alpha0_next", "event_time"))
+(_SSLIP_ZETA_L, _SSLIP_ZETA_R, _SSLIP_ALPHA0_NEXT, _SSLIP_EVENT_TIME, _SSLIP_PUSH_TIME,
+ _SSLIP_PUSH_IMPULSE) = (SslipPlantComponent.index[name] for name in (
+     *_ZETA_INPUTS, "alpha0_next", "event_time", "push_time", "push_impulse"))
 
 
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------

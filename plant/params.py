@@ -121,6 +121,8 @@ def check_alpha0(alpha0: float) -> float:
 # Valid ranges of a VLO start (plant.sslip.SslipSimulator checks them; y0 is also at most
 # L0, checked there, and the angle of attack is ALPHA0_RANGE).
 VLO_START_RANGES = {"x0": FINITE, "y0": POSITIVE, "vx0": FINITE, "vy0": FINITE}
+# a horizontal push on the hip (a disturbance of the robustness maps): when and how hard
+PUSH_RANGES = {"push_time": Range(0.0), "push_impulse": FINITE}
 
 
 @dataclass(frozen=True)

@@ -110,6 +110,14 @@ class SslipSimulator:
         self.set_knee_stiffness(zeta_left, zeta_right)   # raises, naming the bad input
         self.set_alpha0_next(alpha0_next)
 
+    def push(self, impulse: float):
+        """A horizontal impulse (N s, forward positive) on the hip, now: ẋ jumps by
+        impulse / m, the position does not. A push that stops or reverses the hip ends the
+        motion as "backwards" (the kernel watches ẋ through zero only while it is smooth)."""
+        self.hs[k.H_VX] += check_finite("impulse", impulse) / self.params.m
+        if self.running and not self.hs[k.H_VX] > 0.0:
+            k.fail(self.hs, k.EV_BACKWARDS)
+
     # --- running ------------------------------------------------------------------------
     def advance(self, t_end: float, stop_after_vlo: bool = False,
                 stop_at_event: bool = False) -> list[Event]:
