@@ -1,18 +1,16 @@
 """The map of natural gaits over (α0, ζ̃, β0), paper Fig. 3.
 
 Each grid point traces the family of natural gaits (:func:`plant.gaits.trace_family`) and
-records the range of average forward speeds it spans. Points run through any
-``concurrent.futures.Executor`` (a process pool by default; a Dask ``distributed`` client's
-``get_executor()`` works the same), rows are appended to the CSV as they finish, so an
-interrupted sweep keeps every finished point.
+records the range of average forward speeds it spans. :func:`gait_map_case` is one point as
+a task of the sweep engine (``orchestration.sweep``, which ``vskwalk gait-map`` runs it on:
+process pool or Dask, rows written as they finish, resumable); :func:`grid_cases` the grid.
 """
 from __future__ import annotations
 
-import concurrent.futures as cf
 import csv
 import math
-import os
-from dataclasses import asdict, dataclass
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,8 +18,9 @@ import numpy as np
 from .gaits import FROUDE_MAX, GaitSystem, trace_family
 from .params import ParameterError
 
-CSV_COLUMNS = ("alpha0_deg", "zeta_n", "beta0_deg", "froude_min", "froude_max", "y0_n_min",
-               "y0_n_max", "n_gaits")
+KEYS = ("alpha0_deg", "zeta_n", "beta0_deg")
+FIELDS = ("froude_min", "froude_max", "y0_n_min", "y0_n_max", "n_gaits", "outcome")
+CSV_COLUMNS = (*KEYS, *FIELDS)
 
 
 @dataclass(frozen=True)
@@ -41,10 +40,11 @@ class GaitMapPoint:
 
 
 def gait_map_point(alpha0_deg: float, zeta_n: float, beta0_deg: float,
-                   froude_max: float = FROUDE_MAX) -> GaitMapPoint:
-    """Speed range of the natural gaits at one (α0, ζ̃, β0); NaN where none exists."""
+                   froude_max: float = FROUDE_MAX, deadline: float | None = None) -> GaitMapPoint:
+    """Speed range of the natural gaits at one (α0, ζ̃, β0); NaN where none exists. The
+    family is traced until ``deadline`` (time.monotonic()) at most."""
     family = trace_family(GaitSystem.from_degrees(alpha0_deg, zeta_n, beta0_deg),
-                          froude_max=froude_max)
+                          froude_max=froude_max, deadline=deadline)
     walking = [(z, s) for z, s in family if s.froude <= froude_max]
     if not walking:
         return GaitMapPoint(alpha0_deg, zeta_n, beta0_deg, *([math.nan] * 4), 0)
@@ -52,6 +52,34 @@ def gait_map_point(alpha0_deg: float, zeta_n: float, beta0_deg: float,
     ys = [z[0] for z, _ in walking]
     return GaitMapPoint(alpha0_deg, zeta_n, beta0_deg, min(fr), max(fr), min(ys), max(ys),
                         len(walking))
+
+
+def gait_map_case(case: dict, shared: dict, timeout: float) -> dict:
+    """One grid point as a sweep task (``shared["froude_max"]``); outcome "timeout" when
+    the family was still being traced at ``timeout`` seconds (the range is then partial)."""
+    deadline = time.monotonic() + timeout
+    point = gait_map_point(case["alpha0_deg"], case["zeta_n"], case["beta0_deg"],
+                           shared["froude_max"], deadline)
+    return {"froude_min": point.froude_min, "froude_max": point.froude_max,
+            "y0_n_min": point.y0_n_min, "y0_n_max": point.y0_n_max, "n_gaits": point.n_gaits,
+            "outcome": "ok" if time.monotonic() <= deadline else "timeout"}
+
+
+def grid_cases(alphas_deg, zetas, betas_deg) -> list[dict]:
+    """The grid's points, each value checked first, in (β0, α0, ζ̃) order."""
+    for a in alphas_deg:
+        GaitSystem.from_degrees(a, 0.1, 170)
+    for z in zetas:
+        GaitSystem.from_degrees(60, z, 170)
+    for b in betas_deg:
+        GaitSystem.from_degrees(60, 0.1, b)
+    return [{"alpha0_deg": float(a), "zeta_n": float(z), "beta0_deg": float(b)}
+            for b in betas_deg for a in alphas_deg for z in zetas]
+
+
+def point_from_row(row: dict) -> GaitMapPoint:
+    """A GaitMapPoint from a CSV row (strings) whose outcome is "ok"."""
+    return GaitMapPoint(*(float(row[c]) for c in CSV_COLUMNS[:7]), int(row["n_gaits"]))
 
 
 def grid(start: float, stop: float, num: int, name: str) -> np.ndarray:
@@ -63,58 +91,10 @@ def grid(start: float, stop: float, num: int, name: str) -> np.ndarray:
     return np.linspace(start, stop, num)
 
 
-def sweep(alphas_deg, zetas, betas_deg, csv_path: Path, executor: cf.Executor | None = None,
-          froude_max: float = FROUDE_MAX, progress: bool = True) -> list[GaitMapPoint]:
-    """Run every grid point, appending each finished row to ``csv_path``.
-
-    On KeyboardInterrupt the pending points are cancelled and the finished ones are kept
-    (in the CSV and in the returned list, which is also attached to the re-raised exception as
-    ``.points``).
-    """
-    for a in alphas_deg:
-        GaitSystem.from_degrees(a, 0.1, 170)  # validate ranges before starting workers
-    for z in zetas:
-        GaitSystem.from_degrees(60, z, 170)
-    for b in betas_deg:
-        GaitSystem.from_degrees(60, 0.1, b)
-    tasks = [(float(a), float(z), float(b)) for b in betas_deg for a in alphas_deg for z in zetas]
-    own_executor = executor is None
-    executor = executor or cf.ProcessPoolExecutor(max_workers=os.cpu_count() or 1)
-    csv_path = Path(csv_path)
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    points: list[GaitMapPoint] = []
-    with open(csv_path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=CSV_COLUMNS)
-        writer.writeheader()
-        futures = [executor.submit(gait_map_point, *t, froude_max) for t in tasks]
-        try:
-            for fut in _progress(cf.as_completed(futures), len(futures), progress):
-                point = fut.result()
-                points.append(point)
-                writer.writerow(asdict(point))
-                fh.flush()
-        except KeyboardInterrupt as exc:
-            for fut in futures:
-                fut.cancel()
-            exc.points = points
-            raise
-        finally:
-            if own_executor:
-                executor.shutdown(wait=False, cancel_futures=True)
-    return sorted(points, key=lambda p: (p.beta0_deg, p.alpha0_deg, p.zeta_n))
-
-
-def _progress(iterable, total, enabled):
-    if not enabled:
-        return iterable
-    from tqdm import tqdm
-    return tqdm(iterable, total=total, desc="gait map", unit="pt")
-
-
 def read_csv(path: Path) -> list[GaitMapPoint]:
+    """The points of a gait_map.csv that were computed whole (outcome "ok")."""
     with open(path, newline="") as fh:
-        return [GaitMapPoint(*(float(row[c]) for c in CSV_COLUMNS[:-1]), int(row["n_gaits"]))
-                for row in csv.DictReader(fh)]
+        return [point_from_row(row) for row in csv.DictReader(fh) if row["outcome"] == "ok"]
 
 
 def plot(points: list[GaitMapPoint], png_path: Path, speed_scale: float | None = None):

@@ -1,12 +1,11 @@
-"""Gait map of Fig. 3: sweep through any executor, CSV + PNG, interruption keeps results."""
-import concurrent.futures as cf
-import csv
+"""Gait map of Fig. 3: its points, on the sweep engine (tests/test_sweep.py: resume, Ctrl-C), CSV + PNG."""
 import json
 import math
 
 import pytest
 
 from orchestration.cli import main
+from orchestration.sweep import Sweep, run_sweep
 from plant import gait_map
 
 
@@ -17,34 +16,24 @@ def test_point_contains_the_slow_gait():
     assert not none.exists and math.isnan(none.froude_min)
 
 
-def test_sweep_with_any_executor_writes_csv_and_png(tmp_path):
-    with cf.ThreadPoolExecutor(max_workers=2) as ex:
-        points = gait_map.sweep([65.0, 70.0], [0.224], [170.0], tmp_path / "m.csv", executor=ex,
-                                progress=False)
+def test_the_sweep_engine_writes_the_points_and_their_figure(tmp_path):
+    sweep = Sweep(gait_map.gait_map_case, gait_map.KEYS, gait_map.FIELDS)
+    cases = gait_map.grid_cases([65.0, 70.0], [0.224], [170.0])
+    rows = run_sweep(sweep, cases, tmp_path / "m.csv", {"froude_max": 1.0}, workers=2)
+    assert [r["outcome"] for r in rows] == ["ok", "ok"]
+    points = gait_map.read_csv(tmp_path / "m.csv")
     assert [p.alpha0_deg for p in points] == [65.0, 70.0]
-    rows = gait_map.read_csv(tmp_path / "m.csv")
-    assert sorted(r.froude_max for r in rows) == sorted(p.froude_max for p in points)
+    assert points == [gait_map.point_from_row(r) for r in rows]
     fast = points[0]
     assert fast.froude_min < 0.457 < fast.froude_max
     gait_map.plot(points, tmp_path / "m.png")
     assert (tmp_path / "m.png").stat().st_size > 10_000
 
 
-def test_interrupted_sweep_keeps_finished_points(tmp_path, monkeypatch):
-    real = gait_map.gait_map_point
-
-    def flaky(a, z, b, froude_max):
-        if a > 66:
-            raise KeyboardInterrupt
-        return real(a, z, b, froude_max)
-
-    monkeypatch.setattr(gait_map, "gait_map_point", flaky)
-    with cf.ThreadPoolExecutor(max_workers=1) as ex, pytest.raises(KeyboardInterrupt) as err:
-        gait_map.sweep([65.0, 70.0], [0.224], [170.0], tmp_path / "m.csv", executor=ex,
-                       progress=False)
-    assert [p.alpha0_deg for p in err.value.points] == [65.0]
-    with open(tmp_path / "m.csv") as fh:
-        assert [float(r["alpha0_deg"]) for r in csv.DictReader(fh)] == [65.0]
+def test_a_point_out_of_time_is_marked_and_left_out_of_the_figure(tmp_path):
+    row = gait_map.gait_map_case({"alpha0_deg": 70.0, "zeta_n": 0.224, "beta0_deg": 170.0},
+                                 {"froude_max": 1.0}, timeout=1e-6)
+    assert row["outcome"] == "timeout"
 
 
 def test_cli_gait_json(capsys):

@@ -1,0 +1,17 @@
+"""Module-level sweep tasks for tests/test_sweep.py (workers import them by name)."""
+import os
+import time
+from pathlib import Path
+
+
+def square(case: dict, shared: dict, timeout: float) -> dict:
+    """x² of the case; each call leaves a marker file in ``shared["marks"]`` (if given)."""
+    marks = shared.get("marks") if shared else None
+    if marks:
+        Path(marks, f"{case['x']!r}-{os.getpid()}-{time.monotonic_ns()}").touch()
+    if case["x"] == 13:
+        raise ValueError("13 is refused")
+    if case["x"] == 99:
+        time.sleep(60.0)          # a case that hangs
+    time.sleep(shared.get("pause", 0.0) if shared else 0.0)
+    return {"outcome": "ok", "value": case["x"] ** 2}
