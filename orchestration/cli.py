@@ -165,40 +165,64 @@ def add_gait_map_args(p: argparse.ArgumentParser):
     p.add_argument("--n-beta0", type=whole(COUNT), default=3)
     p.add_argument("--froude-max", type=number(FROUDE_RANGE), default=1.0,
                    help="follow each family up to this Froude number")
-    p.add_argument("--workers", type=whole(COUNT), default=None,
-                   help="processes (default: all cores)")
+    add_sweep_args(p, timeout=60.0)
     p.add_argument("--output", type=Path, default=Path("out/gait-map"))
     p.add_argument("--no-progress", action="store_true")
 
 
+def add_sweep_args(p: argparse.ArgumentParser, timeout: float):
+    """--scheduler, --workers, --timeout of a sweep (orchestration.sweep)."""
+    p.add_argument("--scheduler", type=scheduler_name, default="processes",
+                   help="processes (a local pool), local (a Dask LocalCluster) or the address "
+                        "of a Dask scheduler")
+    p.add_argument("--workers", type=whole(COUNT), default=None,
+                   help="processes or Dask workers (default: all cores)")
+    p.add_argument("--timeout", type=number(TIMEOUT_RANGE), default=timeout,
+                   help="wall seconds a case may take")
+
+
+def scheduler_name(text: str) -> str:
+    """argparse type: processes, local or a Dask scheduler address."""
+    from .sweep import check_scheduler
+    try:
+        return check_scheduler(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+TIMEOUT_RANGE = Range(0.0, open_low=True)      # s
+
+
 @command("gait-map", "speed ranges of natural gaits over (alpha0, zeta, beta0), like Fig. 3")
 def cmd_gait_map(args):
-    import concurrent.futures as cf
-
     from plant import gait_map
+
+    from .sweep import Sweep, SweepInterrupted, run_sweep
 
     alphas = gait_map.grid(*args.alpha0, args.n_alpha0, "--alpha0")
     zetas = gait_map.grid(*args.zeta, args.n_zeta, "--zeta")
     betas = gait_map.grid(*args.beta0, args.n_beta0, "--beta0")
+    cases = gait_map.grid_cases(alphas, zetas, betas)
     check_output_dir("--output", args.output)
     csv_path = args.output / "gait_map.csv"
+    sweep = Sweep(gait_map.gait_map_case, gait_map.KEYS, gait_map.FIELDS)
     with output_lock("--output", args.output):
-        executor = cf.ProcessPoolExecutor(max_workers=args.workers) if args.workers else None
         try:
-            points = gait_map.sweep(alphas, zetas, betas, csv_path, executor=executor,
-                                    froude_max=args.froude_max,
-                                    progress=not args.no_progress and sys.stderr.isatty())
-        except KeyboardInterrupt as exc:
-            kept = len(getattr(exc, "points", []))
-            print(f"interrupted: {kept} finished points kept in {csv_path}", file=sys.stderr)
+            rows = run_sweep(sweep, cases, csv_path, {"froude_max": args.froude_max},
+                             args.scheduler, args.workers, args.timeout,
+                             progress=not args.no_progress)
+        except SweepInterrupted as stop:
+            print(f"interrupted: {len(stop.rows)} finished points kept in {csv_path}; run "
+                  f"again to finish the others", file=sys.stderr)
             return 130
-        finally:
-            if executor:
-                executor.shutdown(wait=False, cancel_futures=True)
+        points = [gait_map.point_from_row(r) for r in rows if r["outcome"] == "ok"]
         png = args.output / "gait_map.png"
         gait_map.plot(points, png, speed_scale=math.sqrt(G_EARTH * 0.9961946980917455))
     found = sum(p.exists for p in points)
-    print(f"{found}/{len(points)} grid points have natural gaits; wrote {csv_path} and {png}")
+    incomplete = len(rows) - len(points)
+    print(f"{found}/{len(rows)} grid points have natural gaits"
+          + (f" ({incomplete} not computed whole: see the outcome column)" if incomplete else "")
+          + f"; wrote {csv_path} and {png}")
     return 0
 
 
@@ -229,6 +253,78 @@ def cmd_stability(args):
             write_json(args.output / "stability.json", report)
             plot_stability_convergence(report, args.output / "stability_convergence.png")
     print(json_text(report, indent=2) if args.json else format_report(report))
+    return 0
+
+
+# --- vskwalk robustness -------------------------------------------------------------------
+PUSH_MAX_RANGE = Range(0.0, open_low=True)     # N s
+CHANGE_MAX_RANGE = Range(0.0, 1.0, open_low=True, open_high=True)
+
+
+def add_robustness_args(p: argparse.ArgumentParser):
+    from .robustness import DISTURBANCES, GAITS
+    p.add_argument("--gait", choices=sorted(GAITS), default="slow",
+                   help="S-SLIP gait under the stiffness controller")
+    p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=list(DISTURBANCES),
+                   help="push (impulse x phase), mass and/or stiffness (relative changes)")
+    p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
+                   help="largest push impulse (N s); the grid spans -max..max")
+    p.add_argument("--n-magnitude", type=whole(COUNT), default=20,
+                   help="push impulses in the grid")
+    p.add_argument("--n-phase", type=whole(COUNT), default=20,
+                   help="phases of the step in the grid, from VLO")
+    p.add_argument("--change-max", type=number(CHANGE_MAX_RANGE), default=0.5,
+                   help="largest relative change of mass and stiffness, in (0, 1)")
+    p.add_argument("--n-change", type=whole(COUNT), default=20,
+                   help="changes of mass and stiffness in the grid")
+    add_sweep_args(p, timeout=60.0)
+    p.add_argument("--output", type=Path, default=Path("out/robustness"))
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="FMU folder (default: the cached build of the current sources)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+
+@command("robustness", "recovery maps of an S-SLIP gait: pushes, mass and knee-stiffness "
+                       "changes, through the master and the FMUs")
+def cmd_robustness(args):
+    import numpy as np
+
+    from .robustness import cases, largest_tolerated, plot_maps, robustness_map
+    from .sweep import SweepInterrupted, fmu_bundle
+
+    check_output_dir("--output", args.output)
+    magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)
+    phases = np.arange(args.n_phase) / args.n_phase
+    changes = np.linspace(-args.change_max, args.change_max, args.n_change)
+    grid = cases(args.disturbance, magnitudes, phases, changes)
+    fmu_dir = fmus_for(args.fmu_dir)
+    shared = ({"fmu_dir": str(fmu_dir)} if args.scheduler == "processes"
+              else {"fmus": fmu_bundle(fmu_dir)})
+    csv_path = args.output / "robustness.csv"
+    with output_lock("--output", args.output):
+        try:
+            rows = robustness_map(args.gait, grid, csv_path, shared, args.scheduler,
+                                  args.workers, args.timeout,
+                                  progress=not args.no_progress)
+        except SweepInterrupted as stop:
+            print(f"interrupted: {len(stop.rows)} finished cases kept in {csv_path}; run "
+                  f"again to finish the others", file=sys.stderr)
+            return 130
+        summary = {"gait": args.gait, "cases": len(rows),
+                   "outcomes": {o: sum(r["outcome"] == o for r in rows)
+                                for o in sorted({r["outcome"] for r in rows})},
+                   "largest_tolerated": largest_tolerated(rows)}
+        from .outputs import write_json
+        write_json(args.output / "robustness_summary.json", summary)
+        figures = plot_maps(rows, args.output, args.gait)
+    if args.json:
+        print(json_text(summary, indent=2))
+    else:
+        print(f"{args.gait} gait: {len(rows)} cases {summary['outcomes']}; largest tolerated: "
+              + ", ".join(f"{k} {v:g}" if v is not None else f"{k} -"
+                          for k, v in summary["largest_tolerated"].items())
+              + f"; wrote {csv_path}, " + ", ".join(str(f) for f in figures))
     return 0
 
 
@@ -502,7 +598,8 @@ def cmd_biped_walk(args):
 ARGUMENTS = {"gait": add_gait_args, "gait-map": add_gait_map_args,
              "build-fmus": add_build_args, "cosim": add_cosim_args, "export-ssp": add_ssp_args,
              "gait-switch": add_gait_switch_args, "biped-passive": add_biped_args,
-             "biped-walk": add_biped_args, "stability": add_stability_args}
+             "biped-walk": add_biped_args, "stability": add_stability_args,
+             "robustness": add_robustness_args}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,304 @@
+"""Recovery maps of the controlled S-SLIP (``vskwalk robustness``): how large a disturbance
+each gait survives under the knee-stiffness controller (Sec. III), co-simulated through the
+master and the three FMUs of the gait-switch system with the gait's reference alone.
+
+Disturbances (the CSV's ``disturbance, magnitude, phase``):
+
+* ``push``: a horizontal impulse on the hip, ``magnitude`` N s (forward positive), at
+  ``phase`` ∈ [0, 1) of the step that starts at the gait's PUSH_STEP-th VLO (the SslipPlant
+  parameters push_time and push_impulse; phase × the natural gait's period after that VLO);
+* ``mass``: the plant's hip mass m (1 + magnitude) while the controller keeps the nominal m
+  (a payload the law does not know of);
+* ``stiffness``: the knees' base stiffness ζ0 (1 + magnitude) (the controller's zeta0, which
+  the actuator realises; the reference stays the nominal gait's).
+
+The parameter changes act from the start; their phase is NaN. Each case is labelled from the
+VLO states after the disturbance (gait_switch's TOLERANCE and targets): ``recovered`` when VLO
+height and speed are within 1 % of the gait's for RECOVERY_STEPS consecutive steps within
+HORIZON_STEPS steps (``steps``: the step at which those begin), ``fell`` when the run ends
+early (``steps``: the steps it made after the disturbance), ``other_gait`` when it walks on
+outside that band (``steps``: the steps made), ``timeout`` when the case ran out of time.
+Beside the issue's columns, ``failure`` names how a fallen case ended (the plant's failure:
+flight, leading_leg_leaves, fall, backwards).
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from controller.references import FAST_GAIT, SLOW_GAIT, GaitSpec
+from plant.params import PAPER_SSLIP
+
+from . import gait_switch as gs
+from .master import CosimError, run
+from .sweep import Sweep, materialise, run_sweep
+from .system import load_system
+
+GAITS = {"slow": SLOW_GAIT, "fast": FAST_GAIT}
+DISTURBANCES = ("push", "mass", "stiffness")
+KEYS = ("disturbance", "magnitude", "phase")
+FIELDS = ("outcome", "steps", "failure")
+OUTCOMES = ("recovered", "other_gait", "fell", "timeout")
+RECOVERY_STEPS = 5
+HORIZON_STEPS = 20
+PUSH_STEP = 2            # the push acts in the step after the gait's 2nd VLO
+STEP = 1e-3              # s, the communication step (the gait-switch system's)
+
+
+class CaseTimeout(Exception):
+    """A case ran past its deadline (raised from the master's progress hook)."""
+
+
+class _Deadline:
+    """A progress object for orchestration.master.run that stops a run at a deadline."""
+
+    def __init__(self, seconds: float):
+        self.end = time.monotonic() + seconds
+
+    def update(self, _seconds) -> None:
+        if time.monotonic() > self.end:
+            raise CaseTimeout("the case ran out of time")
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass(frozen=True)
+class Gait:
+    """A gait's SI values on the paper's S-SLIP: VLO start and period."""
+
+    spec: GaitSpec
+    y0: float
+    vx0: float
+    vy0: float
+    period: float
+
+    @classmethod
+    def of(cls, name: str) -> "Gait":
+        if name not in GAITS:
+            raise ValueError(f"gait must be one of {list(GAITS)}, got {name!r}")
+        spec = GAITS[name]
+        p = PAPER_SSLIP
+        si = spec.find(p.lam1 / p.lam2).to_si(p.m, p.lam1, p.lam2, p.g)
+        return cls(spec, si["y0"], si["vx0"], si["vy0"], si["period"])
+
+
+def gait_system(gait: Gait):
+    """The shipped gait-switch system walking ``gait`` alone from its VLO."""
+    system = load_system(gs.SYSTEM)
+    spec = gait.spec
+    system.component("controller").parameters.update({
+        "n_switches": 0, "gait1_alpha0": spec.alpha0, "gait1_zeta": spec.zeta_n,
+        "gait1_froude": spec.froude, "gait1_y0_guess": spec.y0_guess})
+    system.component("plant").parameters.update({
+        "y0": gait.y0, "vx0": gait.vx0, "vy0": gait.vy0, "alpha0_init": spec.alpha0,
+        "alpha0_next": spec.alpha0})
+    return system
+
+
+def disturbed_system(gait: Gait, disturbance: str, magnitude: float, phase: float,
+                     push_vlo_time: float):
+    """``gait_system`` with one disturbance; returns (system, time it starts)."""
+    system = gait_system(gait)
+    if disturbance == "push":
+        if not 0.0 <= phase < 1.0:
+            raise ValueError(f"push phase must lie in [0, 1), got {phase!r}")
+        start = push_vlo_time + phase * gait.period
+        system.component("plant").parameters.update({"push_time": start,
+                                                     "push_impulse": float(magnitude)})
+        return system, start
+    if not magnitude > -1.0:
+        raise ValueError(f"{disturbance} change must be > -1 (a factor 1 + magnitude > 0), "
+                         f"got {magnitude!r}")
+    if disturbance == "mass":
+        system.component("plant").parameters["m"] = PAPER_SSLIP.m * (1.0 + magnitude)
+    elif disturbance == "stiffness":
+        parameters = system.component("controller").parameters
+        parameters["zeta0"] = PAPER_SSLIP.zeta0 * (1.0 + magnitude)
+    else:
+        raise ValueError(f"disturbance must be one of {list(DISTURBANCES)}, got "
+                         f"{disturbance!r}")
+    return system, 0.0
+
+
+def classify(vlo_y, vlo_vx, target_y: float, target_vx: float, fell: bool) -> tuple[str, int]:
+    """(outcome, steps) from the VLO states after a disturbance (module docstring)."""
+    within = [abs(y / target_y - 1.0) <= gs.TOLERANCE and abs(vx / target_vx - 1.0)
+              <= gs.TOLERANCE for y, vx in zip(vlo_y, vlo_vx)][:HORIZON_STEPS]
+    for first in range(len(within) - RECOVERY_STEPS + 1):
+        if all(within[first:first + RECOVERY_STEPS]):
+            return "recovered", first + 1
+    return ("fell" if fell else "other_gait"), len(within)
+
+
+_NOMINAL: dict = {}
+
+
+def push_vlo_time(gait_name: str, fmu_dir) -> float:
+    """Time of the undisturbed gait's PUSH_STEP-th VLO (computed once per process)."""
+    key = (gait_name, str(fmu_dir))
+    if key not in _NOMINAL:
+        gait = Gait.of(gait_name)
+        result = run(gait_system(gait), fmu_dir, stop_time=(PUSH_STEP + 0.5) * gait.period,
+                     step=STEP)
+        times = [e.time for e in result.events if e.indicator == "ev_vlo"]
+        if len(times) < PUSH_STEP:
+            raise RuntimeError(f"the undisturbed {gait_name} gait made {len(times)} VLOs in "
+                               f"{PUSH_STEP + 0.5} periods")
+        _NOMINAL[key] = times[PUSH_STEP - 1]
+    return _NOMINAL[key]
+
+
+def _fmu_dir(shared: dict):
+    if "fmus" in shared:
+        return materialise(shared["fmus"])
+    return shared.get("fmu_dir")
+
+
+def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
+    """The sweep task: one disturbance of ``shared["gait"]`` through the FMUs (``shared``:
+    ``fmus`` as bytes, or ``fmu_dir``), labelled by :func:`classify`."""
+    started = time.monotonic()
+    fmu_dir = _fmu_dir(shared)
+    gait = Gait.of(shared["gait"])
+    t_vlo = push_vlo_time(shared["gait"], fmu_dir)
+    system, start = disturbed_system(gait, case["disturbance"], float(case["magnitude"]),
+                                     float(case["phase"]), t_vlo)
+    stop_time = start + (HORIZON_STEPS + 1.5) * gait.period
+    remaining = timeout - (time.monotonic() - started)
+    try:
+        result = run(system, fmu_dir, stop_time=stop_time, step=STEP,
+                     progress=_Deadline(remaining))
+    except CosimError as error:
+        if isinstance(error.__cause__, CaseTimeout):
+            return {"outcome": "timeout", "steps": "", "failure": ""}
+        raise
+    vlo = gs.vlo_rows(result)
+    vlo = vlo[vlo["time"] > start]
+    fell = result.stop_reason != "stop_time"
+    outcome, steps = classify(vlo["plant.y"], vlo["plant.vx"], gait.y0, gait.vx0, fell)
+    # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
+    failure = result.stop_description().rsplit(": ", 1)[-1] if fell else ""
+    return {"outcome": outcome, "steps": steps, "failure": failure}
+
+
+ROBUSTNESS = Sweep(robustness_case, KEYS, FIELDS)
+
+
+def cases(disturbances, push_magnitudes, phases, changes) -> list[dict]:
+    """The grid: every push magnitude at every phase, every change of mass and stiffness."""
+    out = []
+    for disturbance in disturbances:
+        if disturbance == "push":
+            out += [{"disturbance": "push", "magnitude": float(m), "phase": float(p)}
+                    for m in push_magnitudes for p in phases]
+        else:
+            out += [{"disturbance": disturbance, "magnitude": float(c), "phase": math.nan}
+                    for c in changes]
+    return out
+
+
+def robustness_map(gait: str, cases_: list[dict], csv_path, shared: dict,
+                   scheduler: str = "processes", workers=None, timeout: float = 60.0,
+                   progress: bool = False) -> list[dict]:
+    """Run ``cases_`` for ``gait`` (see :func:`robustness_case`) into ``csv_path``."""
+    Gait.of(gait)
+    return run_sweep(ROBUSTNESS, cases_, csv_path, {**shared, "gait": gait},
+                     scheduler=scheduler, workers=workers, timeout=timeout,
+                     progress=progress)
+
+
+def largest_tolerated(rows: list[dict]) -> dict:
+    """Per disturbance and sign: the largest |magnitude| up to which every case (every
+    phase of a push) recovered, counting out from zero (0.0: the smallest already failed;
+    None: no case of that sign)."""
+    summary = {}
+    for disturbance in sorted({r["disturbance"] for r in rows}):
+        mine = [r for r in rows if r["disturbance"] == disturbance]
+        for sign, name in ((1.0, "positive"), (-1.0, "negative")):
+            magnitudes = sorted({float(r["magnitude"]) for r in mine
+                                 if float(r["magnitude"]) * sign > 0.0}, key=abs)
+            if not magnitudes:
+                summary[f"{disturbance}_{name}"] = None
+                continue
+            tolerated = 0.0
+            for m in magnitudes:
+                if all(r["outcome"] == "recovered" for r in mine if float(r["magnitude"]) == m):
+                    tolerated = m
+                else:
+                    break
+            summary[f"{disturbance}_{name}"] = tolerated
+    return summary
+
+
+def plot_maps(rows: list[dict], folder: Path, gait: str) -> list[Path]:
+    """``robustness_push.png`` (outcome over phase × impulse, steps to recover written in
+    the recovered cells) and ``robustness_parameters.png`` (outcome over the change)."""
+    from matplotlib.colors import ListedColormap
+
+    from .plots import _pyplot, save_figure
+    plt = _pyplot()
+    colours = ListedColormap(["tab:green", "gold", "tab:red", "tab:gray"])
+    written = []
+    push = [r for r in rows if r["disturbance"] == "push"]
+    if push:
+        magnitudes = sorted({float(r["magnitude"]) for r in push})
+        phases = sorted({float(r["phase"]) for r in push})
+        grid = np.full((len(magnitudes), len(phases)), np.nan)
+        fig, ax = plt.subplots(figsize=(8, 6))
+        for r in push:
+            i, j = magnitudes.index(float(r["magnitude"])), phases.index(float(r["phase"]))
+            grid[i, j] = OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else 3
+            if r["outcome"] == "recovered" and len(phases) <= 24:
+                ax.text(phases[j], magnitudes[i], r["steps"], ha="center", va="center",
+                        fontsize=6)
+        ax.pcolormesh(_edges(phases), _edges(magnitudes), grid, cmap=colours, vmin=-0.5,
+                      vmax=3.5, shading="flat")
+        ax.set_xlabel("phase of the step at which the push acts (from VLO)")
+        ax.set_ylabel("push impulse (N s, forward +)")
+        ax.set_title(f"{gait} gait: recovery from a push (numbers: steps to recover)")
+        _legend(ax, plt, colours)
+        written.append(folder / "robustness_push.png")
+        save_figure(fig, written[-1])
+        plt.close(fig)
+    changes = [r for r in rows if r["disturbance"] != "push"]
+    if changes:
+        kinds = sorted({r["disturbance"] for r in changes})
+        fig, axes = plt.subplots(len(kinds), 1, figsize=(8, 1.8 + 1.4 * len(kinds)),
+                                 squeeze=False)
+        for ax, kind in zip(axes[:, 0], kinds):
+            mine = sorted((r for r in changes if r["disturbance"] == kind),
+                          key=lambda r: float(r["magnitude"]))
+            x = [100.0 * float(r["magnitude"]) for r in mine]
+            codes = [OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else 3
+                     for r in mine]
+            ax.pcolormesh(_edges(x), [0, 1], np.array([codes]), cmap=colours, vmin=-0.5,
+                          vmax=3.5, shading="flat")
+            ax.set_yticks([])
+            ax.set_ylabel(kind)
+            ax.set_xlabel(f"change of {'hip mass' if kind == 'mass' else 'knee stiffness ζ0'}"
+                          f" (%)")
+        axes[0, 0].set_title(f"{gait} gait: recovery from a parameter change")
+        _legend(axes[0, 0], plt, colours)
+        fig.tight_layout()
+        written.append(folder / "robustness_parameters.png")
+        save_figure(fig, written[-1])
+        plt.close(fig)
+    return written
+
+
+def _edges(centres) -> np.ndarray:
+    c = np.asarray(centres, float)
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+def _legend(ax, plt, colours) -> None:
+    handles = [plt.Rectangle((0, 0), 1, 1, color=colours(i)) for i in range(len(OUTCOMES))]
+    ax.legend(handles, OUTCOMES, fontsize=7, loc="upper right")

@@ -1,0 +1,144 @@
+"""Recovery maps (orchestration.robustness) and the push they apply (SslipPlant)."""
+import csv
+import math
+
+import numpy as np
+import pytest
+
+from orchestration.cli import main
+from orchestration.robustness import (HORIZON_STEPS, RECOVERY_STEPS, classify, largest_tolerated,
+                                      robustness_map)
+from orchestration.sweep import fmu_bundle
+from plant.components import SslipPlantComponent as Plant
+
+I = Plant.index
+
+
+def plant_with(**parameters):
+    plant = Plant()
+    plant.set([I[n] for n in parameters], list(parameters.values()))
+    plant.setup(0.0)
+    plant.initialize()
+    return plant
+
+
+def value(plant, name):
+    return plant.get([I[name]])[0]
+
+
+def test_a_push_changes_the_momentum_by_its_impulse_and_nothing_else():
+    """Over the step holding the push: the same step without it, plus J/m on ẋ (to the
+    integrator's accuracy over the rest of the 1 ms step), position continuous, and the
+    kinetic energy jump ½m((v + J/m)² − v²)."""
+    h, k_push, impulse = 1e-3, 300, 8.0
+    pushed = plant_with(push_time=(k_push + 0.5) * h, push_impulse=impulse)
+    calm = plant_with()
+    for k in range(k_push):
+        pushed.do_step(k * h, h)
+        calm.do_step(k * h, h)
+    before = pushed.get_state()
+    # the push at mid-step: split the calm step there to compare at the push instant
+    calm_state = calm.get_state()
+    calm.sim.advance((k_push + 0.5) * h)
+    v_push, x_push = calm.sim.vx, calm.sim.x
+    calm.set_state(calm_state)
+    pushed.sim.advance((k_push + 0.5) * h)
+    assert pushed.sim.vx == v_push and pushed.sim.x == x_push   # not yet
+    pushed.set_state(before)
+    pushed.do_step(k_push * h, h)
+    calm.do_step(k_push * h, h)
+    dv = value(pushed, "vx") - value(calm, "vx")
+    assert dv == pytest.approx(impulse / 80.0, rel=2e-3)
+    assert value(pushed, "x") - value(calm, "x") == pytest.approx(0.5 * h * impulse / 80.0,
+                                                                  rel=2e-2)
+    # a rollback over the push step gives the same step again (the rule has no state)
+    after = pushed.current_outputs()
+    pushed.set_state(before)
+    pushed.do_step(k_push * h, h)
+    assert pushed.current_outputs() == after
+
+
+def test_a_push_that_stops_the_hip_ends_the_motion_backwards():
+    plant = plant_with(push_time=0.05, push_impulse=-200.0)
+    running = [plant.do_step(k * 1e-3, 1e-3) for k in range(60)]
+    assert not all(running)
+    assert plant.sim.outcome == "backwards"
+
+
+def test_classify_counts_steps_to_the_first_of_the_recovered_run():
+    y, vx = 1.0, 2.0
+    good, off = (y, vx), (1.05 * y, vx)
+    series = [off, off, good, off] + [good] * RECOVERY_STEPS + [good] * 5
+    ys, vxs = zip(*series)
+    assert classify(ys, vxs, y, vx, fell=False) == ("recovered", 5)
+    ys, vxs = zip(*([off] * HORIZON_STEPS + [good] * RECOVERY_STEPS))
+    assert classify(ys, vxs, y, vx, fell=False) == ("other_gait", HORIZON_STEPS)
+    assert classify(ys[:3], vxs[:3], y, vx, fell=True) == ("fell", 3)
+
+
+def test_largest_tolerated_counts_out_from_zero():
+    rows = [{"disturbance": "push", "magnitude": m, "phase": p, "outcome": o}
+            for m, p, o in ((10.0, 0.0, "recovered"), (10.0, 0.5, "recovered"),
+                            (20.0, 0.0, "recovered"), (20.0, 0.5, "fell"),
+                            (30.0, 0.0, "recovered"), (30.0, 0.5, "recovered"),
+                            (-10.0, 0.0, "fell"), (-10.0, 0.5, "recovered"))]
+    assert largest_tolerated(rows) == {"push_positive": 10.0, "push_negative": 0.0}
+
+
+@pytest.fixture(scope="module")
+def numba_fmus(monkeypatch_module):
+    """The FMUs with their kernels compiled, as the CLI runs them (a case takes about 1 s
+    instead of 30)."""
+    monkeypatch_module.setenv("VSKWALK_FMU_NUMBA", "1")
+    from fmus.build import cached_fmus
+    return cached_fmus()
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module():
+    with pytest.MonkeyPatch.context() as patch:
+        yield patch
+
+
+SMALL_MAP = [{"disturbance": "push", "magnitude": m, "phase": p}
+             for m in (-45.0, 10.0) for p in (0.0, 0.5)] + [
+            {"disturbance": "stiffness", "magnitude": 0.2, "phase": math.nan}]
+
+
+def test_a_small_map_through_the_fmus(numba_fmus, tmp_path):
+    rows = robustness_map("slow", SMALL_MAP, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
+                          workers=2)
+    outcomes = {(r["magnitude"], r["phase"]): r["outcome"] for r in rows}
+    assert outcomes[("10.0", "0.0")] == outcomes[("10.0", "0.5")] == "recovered"
+    assert outcomes[("-45.0", "0.0")] == "fell"          # stopped: 0.56 m/s taken of 0.81
+    with open(tmp_path / "r.csv", newline="") as stream:
+        assert next(csv.reader(stream)) == ["disturbance", "magnitude", "phase", "outcome",
+                                            "steps", "failure"]
+    failures = {(r["magnitude"], r["phase"]): r["failure"] for r in rows}
+    assert failures[("-45.0", "0.0")] and not failures[("10.0", "0.0")]
+
+
+@pytest.mark.slow
+def test_the_map_is_the_same_on_a_local_dask_cluster(numba_fmus, tmp_path):
+    """The FMU files go to the workers as bytes (written once into their cache)."""
+    robustness_map("slow", SMALL_MAP, tmp_path / "p.csv", {"fmu_dir": str(numba_fmus)},
+                   workers=2)
+    robustness_map("slow", SMALL_MAP, tmp_path / "d.csv", {"fmus": fmu_bundle(numba_fmus)},
+                   scheduler="local", workers=2)
+    assert (tmp_path / "p.csv").read_bytes() == (tmp_path / "d.csv").read_bytes()
+
+
+def test_cli_refuses_a_bad_scheduler(capsys, tmp_path):
+    assert main(["robustness", "--scheduler", "threads", "--output", str(tmp_path)]) == 2
+    assert "--scheduler" in capsys.readouterr().err
+
+
+def test_cli_writes_the_map_and_its_summary(numba_fmus, capsys, tmp_path):
+    assert main(["robustness", "--disturbance", "mass", "--n-change", "2", "--change-max",
+                 "0.05", "--output", str(tmp_path), "--no-progress", "--json",
+                 "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert '"largest_tolerated"' in out
+    assert (tmp_path / "robustness.csv").exists()
+    assert (tmp_path / "robustness_parameters.png").stat().st_size > 0
+    assert np.isclose(len((tmp_path / "robustness.csv").read_text().splitlines()), 3)
