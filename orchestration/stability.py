@@ -27,8 +27,10 @@ The section is VLO, the hip above the stance foot (x = c1); its state is z = (y,
 * Gait sensitivity norm: the 2-norm of the responses of the gait indicators (step time
   and step length, SI) over all steps after a unit disturbance at VLO, from the linearised
   map: g_k = C Jᵏ B, GSN = (Σ_k |g_k|²)^½, with C = ∂(T, L_step)/∂z. Disturbances: a push
-  (ẋ + 1 m/s at VLO, B = e_ẋ) and a step down of the terrain (the ground 1 m lower from
-  that VLO on, seen by the plant as y + 1 m, B = e_y).
+  (ẋ + 1 m/s at VLO, B = e_ẋ) and a drop of the ground under the robot at VLO (stance foot
+  with it, the hip not yet: the hip 1 m higher above its foot, B = e_y). A terrain step at the
+  next foothold (Hobbelen & Wisse's floor-height disturbance) needs feet at different heights,
+  which the S-SLIP kernel does not model yet.
 """
 from __future__ import annotations
 
@@ -188,7 +190,7 @@ def gait_sensitivity_norm(lin: Linearisation, disturbance: np.ndarray,
 
 
 DISTURBANCES = {"push": np.array([0.0, 1.0, 0.0]),      # ẋ + 1 m/s at VLO
-                "terrain": np.array([1.0, 0.0, 0.0])}   # the ground 1 m lower from VLO on
+                "ground_drop": np.array([1.0, 0.0, 0.0])}   # hip 1 m higher above its foot
 
 
 # --- open loop ---------------------------------------------------------------------------------
@@ -282,4 +284,4 @@ def format_report(report: dict) -> str:
         f"   |.| {moduli}",
         f"  closed loop, continuous-time: {show(report['continuous_multipliers'])}",
         f"  gait sensitivity norm: push {gsn['push']:.4f} (s, m per m/s), "
-        f"terrain {gsn['terrain']:.4f} (s, m per m)"])
+        f"ground drop {gsn['ground_drop']:.4f} (s, m per m)"])

@@ -51,7 +51,7 @@ def test_multipliers_are_on_their_plateau_at_the_reported_perturbation(closed_lo
 
 def test_the_gait_sensitivity_norm_is_that_of_the_nonlinear_response(closed_loop):
     """The linearised norm against the steps of the nonlinear map after a small push and a
-    small step down of the ground, both relative to their size."""
+    small drop of the ground, both relative to their size."""
     step_map, z, lin = closed_loop
     base = step_map(z)
     for name, direction in DISTURBANCES.items():
@@ -85,7 +85,7 @@ def test_cli_prints_the_multipliers_as_pairs(capsys, tmp_path):
     report = json.loads(capsys.readouterr().out)
     for key in ("open_loop_multipliers", "closed_loop_multipliers"):
         assert all(len(pair) == 2 for pair in report[key])
-    assert set(report["gait_sensitivity_norm"]) == {"push", "terrain"}
+    assert set(report["gait_sensitivity_norm"]) == {"push", "ground_drop"}
     assert json.loads((tmp_path / "stability.json").read_text()) == report
     assert (tmp_path / "stability_convergence.png").stat().st_size > 0
 
