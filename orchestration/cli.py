@@ -328,6 +328,63 @@ def cmd_robustness(args):
     return 0
 
 
+# --- vskwalk efficiency -------------------------------------------------------------------
+def add_efficiency_args(p: argparse.ArgumentParser):
+    from .robustness import GAITS
+    p.add_argument("--gait", choices=sorted(GAITS), default="slow",
+                   help="the speed (Froude number) and angle of attack of this gait")
+    p.add_argument("--zeta", type=number(ZETA_N_RANGE), nargs=2, default=(0.18, 0.30),
+                   metavar=("MIN", "MAX"), help="normalised knee stiffness of the reference "
+                                               "gaits, > 0")
+    p.add_argument("--n-zeta", type=whole(COUNT), default=13)
+    add_sweep_args(p, timeout=120.0)
+    p.add_argument("--output", type=Path, default=Path("out/efficiency"))
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="FMU folder (default: the cached build of the current sources)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+
+
+@command("efficiency", "cost of transport of the controlled S-SLIP walking the natural gaits "
+                       "of other knee stiffnesses at one speed")
+def cmd_efficiency(args):
+    from plant import gait_map
+
+    from .efficiency import efficiency_map, plot_efficiency
+    from .sweep import SweepInterrupted, fmu_bundle
+
+    zetas = gait_map.grid(*args.zeta, args.n_zeta, "--zeta")
+    check_output_dir("--output", args.output)
+    fmu_dir = fmus_for(args.fmu_dir)
+    shared = ({"fmu_dir": str(fmu_dir)} if args.scheduler == "processes"
+              else {"fmus": fmu_bundle(fmu_dir)})
+    csv_path = args.output / "efficiency.csv"
+    with output_lock("--output", args.output):
+        try:
+            rows = efficiency_map(args.gait, zetas, csv_path, shared, args.scheduler,
+                                  args.workers, args.timeout, progress=not args.no_progress)
+        except SweepInterrupted as stop:
+            print(f"interrupted: {len(stop.rows)} finished cases kept in {csv_path}; run "
+                  f"again to finish the others", file=sys.stderr)
+            return 130
+        png = args.output / "efficiency.png"
+        plot_efficiency(rows, png, args.gait)
+    if args.json:
+        print(json_text(rows, indent=2))
+        return 0
+    print(f"{'zeta_ref':>9} {'outcome':>16} {'CoT':>8} {'W+ (J)':>8} {'net (J)':>8} "
+          f"{'max|u|':>7}")
+    for r in rows:
+        cells = [r.get(k, "") for k in ("cost_of_transport", "positive_work", "net_work",
+                                       "u_max")]
+        shown = [f"{float(c):8.4f}" if c else f"{'':>8}" for c in cells[:3]]
+        print(f"{float(r['zeta_ref']):9.3f} {r['outcome']:>16} {' '.join(shown)} "
+              f"{float(cells[3]):7.1f}" if cells[3] else
+              f"{float(r['zeta_ref']):9.3f} {r['outcome']:>16}")
+    print(f"wrote {csv_path} and {png}")
+    return 0
+
+
 # --- FMUs and co-simulation ---------------------------------------------------------------
 SYSTEMS_DIR = Path(__file__).resolve().parent / "systems"
 DEFAULT_FMU_DIR = Path("build/fmus")
@@ -599,7 +656,7 @@ ARGUMENTS = {"gait": add_gait_args, "gait-map": add_gait_map_args,
              "build-fmus": add_build_args, "cosim": add_cosim_args, "export-ssp": add_ssp_args,
              "gait-switch": add_gait_switch_args, "biped-passive": add_biped_args,
              "biped-walk": add_biped_args, "stability": add_stability_args,
-             "robustness": add_robustness_args}
+             "robustness": add_robustness_args, "efficiency": add_efficiency_args}
 
 
 def build_parser() -> argparse.ArgumentParser:

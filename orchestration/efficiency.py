@@ -1,0 +1,112 @@
+"""Cost of transport of the controlled S-SLIP (``vskwalk efficiency``; the paper's other
+future-work point, energy efficiency).
+
+The robot keeps the paper's knees (ζ0 of the paper's S-SLIP, ζ̃ 0.224) and the controller
+(Sec. III) makes it walk the natural gait of another knee stiffness ζ̃_ref at the same speed
+(the controller's gait1 parameters; the plant starts at that gait's VLO): where ζ̃_ref is the
+robot's own, the gait is passive and u stays near zero; elsewhere the actuators must work.
+Cost of transport (Tucker's, dimensionless): the positive work the knee actuators put into
+the springs over the last STEPS steps (the KneeActuator's E_act outputs summed per
+communication step, negative work not recovered) over m g times the distance walked in
+them. Runs go through the master and the FMUs on the sweep engine.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from controller.references import GaitSpec
+from plant.gaits import GaitNotFound
+from plant.params import PAPER_SSLIP
+
+from . import gait_switch as gs
+from .master import run
+from .robustness import GAITS, STEP, Gait, gait_system
+from .sweep import Sweep, materialise, run_sweep
+
+STEPS = 5            # steps measured, at the end of the run
+SETTLE_STEPS = 10    # steps walked before them (the controller has converged)
+KEYS = ("zeta_ref",)
+FIELDS = ("outcome", "cost_of_transport", "positive_work", "net_work", "distance", "speed",
+          "u_max")
+
+
+def cost_of_transport(result, m: float, g: float, steps: int = STEPS) -> dict:
+    """Positive knee-actuator work and distance over the last ``steps`` VLO-to-VLO steps of a
+    run of the S-SLIP system; None if it made fewer."""
+    vlo = gs.vlo_rows(result)
+    if len(vlo) < steps + 1:
+        return None
+    t0, t1 = vlo["time"][-steps - 1], vlo["time"][-1]
+    d = result.data
+    inside = (d["time"] > t0) & (d["time"] <= t1)
+    energy = np.concatenate([d["actuator.E_act_left"][inside], d["actuator.E_act_right"][inside]])
+    work = float(np.sum(np.maximum(energy, 0.0)))
+    distance = float(vlo["plant.x"][-1] - vlo["plant.x"][-steps - 1])
+    u = np.abs(np.concatenate([d["controller.u_left"][inside], d["controller.u_right"][inside]]))
+    return {"cost_of_transport": work / (m * g * distance), "positive_work": work,
+            "net_work": float(np.sum(energy)), "distance": distance, "speed": float(distance / (t1 - t0)), "u_max": float(np.max(u))}
+
+
+def efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
+    """The sweep task: the robot of ``shared["gait"]``'s speed walking the natural gait of
+    ζ̃_ref = ``case["zeta_ref"]`` (``shared``: ``fmus`` as bytes or ``fmu_dir``)."""
+    fmu_dir = materialise(shared["fmus"]) if "fmus" in shared else shared["fmu_dir"]
+    base = Gait.of(shared["gait"]).spec
+    spec = GaitSpec(base.alpha0, float(case["zeta_ref"]), base.beta0, base.froude,
+                    base.y0_guess, f"{base.name} at zeta {case['zeta_ref']}")
+    try:
+        target = _gait_of(spec)
+    except GaitNotFound:
+        return {"outcome": "no_natural_gait"}
+    system = gait_system(target)
+    system.component("controller").parameters["zeta0"] = PAPER_SSLIP.zeta0   # the robot's
+    result = run(system, fmu_dir, stop_time=(SETTLE_STEPS + STEPS + 0.5) * target.period,
+                 step=STEP)
+    if result.stop_reason != "stop_time":
+        return {"outcome": "fell"}
+    measured = cost_of_transport(result, PAPER_SSLIP.m, PAPER_SSLIP.g)
+    if measured is None:
+        return {"outcome": "too_few_steps"}
+    return {"outcome": "walked", **measured}
+
+
+def _gait_of(spec: GaitSpec) -> Gait:
+    p = PAPER_SSLIP
+    si = spec.find(p.lam1 / p.lam2).to_si(p.m, p.lam1, p.lam2, p.g)
+    return Gait(spec, si["y0"], si["vx0"], si["vy0"], si["period"])
+
+
+EFFICIENCY = Sweep(efficiency_case, KEYS, FIELDS)
+
+
+def efficiency_map(gait: str, zetas, csv_path, shared: dict, scheduler: str = "processes",
+                   workers=None, timeout: float = 120.0, progress: bool = False) -> list[dict]:
+    if gait not in GAITS:
+        raise ValueError(f"gait must be one of {list(GAITS)}, got {gait!r}")
+    cases = [{"zeta_ref": float(z)} for z in zetas]
+    return run_sweep(EFFICIENCY, cases, csv_path, {**shared, "gait": gait},
+                     scheduler=scheduler, workers=workers, timeout=timeout, progress=progress)
+
+
+def plot_efficiency(rows: list[dict], path, gait: str) -> None:
+    from .plots import _pyplot, save_figure
+    plt = _pyplot()
+    walked = [r for r in rows if r["outcome"] == "walked"]
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.plot([float(r["zeta_ref"]) for r in walked],
+            [float(r["cost_of_transport"]) for r in walked], "o-")
+    robot = robot_zeta_n()
+    ax.axvline(robot, color="gray", ls=":", label=f"the robot's own ζ̃ = {robot:.3f}")
+    ax.set_xlabel("ζ̃ of the reference gait (same speed)")
+    ax.set_ylabel("cost of transport, knee actuators")
+    ax.set_title(f"{gait} gait's speed: energy to walk another stiffness's natural gait")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def robot_zeta_n() -> float:
+    """The robot's own normalised knee stiffness ζ̃ = ζ0 / (m g L0), eq. (7)."""
+    p = PAPER_SSLIP
+    return p.zeta0 / (p.m * p.g * p.L0)
