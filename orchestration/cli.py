@@ -210,7 +210,8 @@ def cmd_gait_map(args):
         try:
             rows = run_sweep(sweep, cases, csv_path, {"froude_max": args.froude_max},
                              args.scheduler, args.workers, args.timeout,
-                             progress=not args.no_progress)
+                             progress=not args.no_progress,
+                             settings={"sweep": "gait-map", "froude_max": args.froude_max})
         except SweepInterrupted as stop:
             print(f"interrupted: {len(stop.rows)} finished points kept in {csv_path}; run "
                   f"again to finish the others", file=sys.stderr)

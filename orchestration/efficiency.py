@@ -85,7 +85,8 @@ def efficiency_map(gait: str, zetas, csv_path, shared: dict, scheduler: str = "p
         raise ValueError(f"gait must be one of {list(GAITS)}, got {gait!r}")
     cases = [{"zeta_ref": float(z)} for z in zetas]
     return run_sweep(EFFICIENCY, cases, csv_path, {**shared, "gait": gait},
-                     scheduler=scheduler, workers=workers, timeout=timeout, progress=progress)
+                     scheduler=scheduler, workers=workers, timeout=timeout, progress=progress,
+                     settings={"sweep": "efficiency", "gait": gait})
 
 
 def plot_efficiency(rows: list[dict], path, gait: str) -> None:

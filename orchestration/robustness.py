@@ -16,8 +16,10 @@ The parameter changes act from the start; their phase is NaN. Each case is label
 VLO states after the disturbance (gait_switch's TOLERANCE and targets): ``recovered`` when VLO
 height and speed are within 1 % of the gait's for RECOVERY_STEPS consecutive steps within
 HORIZON_STEPS steps (``steps``: the step at which those begin), ``fell`` when the run ends
-early (``steps``: the steps it made after the disturbance), ``other_gait`` when it walks on
-outside that band (``steps``: the steps made), ``timeout`` when the case ran out of time.
+early (the plant's failure; ``steps``: the steps it made after the disturbance),
+``other_gait`` when it walks on outside that band (``steps``: the steps made in the run,
+which lasts HORIZON_STEPS nominal periods and 30 % more), ``timeout`` when the case ran out
+of time; a run ended by anything else is an error (the sweep writes ``error: ...``).
 Beside the issue's columns, ``failure`` names how a fallen case ended (the plant's failure:
 flight, leading_leg_leaves, fall, backwards).
 """
@@ -47,6 +49,8 @@ RECOVERY_STEPS = 5
 HORIZON_STEPS = 20
 PUSH_STEP = 2            # the push acts in the step after the gait's 2nd VLO
 STEP = 1e-3              # s, the communication step (the gait-switch system's)
+HORIZON_MARGIN = 1.3     # run time over HORIZON_STEPS nominal periods: room for slower gaits
+VLO_CLEARANCE = 1e-6     # s: a VLO located at the push itself (phase 0) is not a step after it
 
 
 class CaseTimeout(Exception):
@@ -168,7 +172,7 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     t_vlo = push_vlo_time(shared["gait"], fmu_dir)
     system, start = disturbed_system(gait, case["disturbance"], float(case["magnitude"]),
                                      float(case["phase"]), t_vlo)
-    stop_time = start + (HORIZON_STEPS + 1.5) * gait.period
+    stop_time = start + (HORIZON_STEPS + 1.5) * gait.period * HORIZON_MARGIN
     remaining = timeout - (time.monotonic() - started)
     try:
         result = run(system, fmu_dir, stop_time=stop_time, step=STEP,
@@ -177,9 +181,12 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
         if isinstance(error.__cause__, CaseTimeout):
             return {"outcome": "timeout", "steps": "", "failure": ""}
         raise
+    fell = result.stop_reason == "terminated" and result.failed_instance == "plant"
+    if result.stop_reason != "stop_time" and not fell:
+        raise RuntimeError(f"the run ended with {result.stop_reason}: "
+                           f"{result.stop_description()}")
     vlo = gs.vlo_rows(result)
-    vlo = vlo[vlo["time"] > start]
-    fell = result.stop_reason != "stop_time"
+    vlo = vlo[vlo["time"] > start + VLO_CLEARANCE]
     outcome, steps = classify(vlo["plant.y"], vlo["plant.vx"], gait.y0, gait.vx0, fell)
     # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
     failure = result.stop_description().rsplit(": ", 1)[-1] if fell else ""
@@ -209,7 +216,7 @@ def robustness_map(gait: str, cases_: list[dict], csv_path, shared: dict,
     Gait.of(gait)
     return run_sweep(ROBUSTNESS, cases_, csv_path, {**shared, "gait": gait},
                      scheduler=scheduler, workers=workers, timeout=timeout,
-                     progress=progress)
+                     progress=progress, settings={"sweep": "robustness", "gait": gait})
 
 
 def largest_tolerated(rows: list[dict]) -> dict:

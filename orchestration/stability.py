@@ -75,14 +75,14 @@ class VloStep:
 
 
 def _next_vlo(result) -> VloStep:
-    """The first VLO after the first lift-off of a run started at VLO at x = 0."""
-    if result.stop_reason not in ("stop_time",):
-        raise StabilityError(f"the step did not complete: {result.stop_reason}")
+    """The first VLO after the first lift-off of a run started at VLO at x = 0 (what the
+    run does after it does not matter)."""
     liftoffs = [e.time for e in result.events if e.indicator == "ev_liftoff"]
     vlos = [e.time for e in result.events if e.indicator == "ev_vlo"
             and liftoffs and e.time > liftoffs[0]]
     if not vlos:
-        raise StabilityError("no VLO after a lift-off within the run")
+        raise StabilityError(f"no VLO after a lift-off within the run "
+                             f"({result.stop_description()})")
     rows = np.flatnonzero(result.data["time"] == vlos[0])
     row = result.data[rows[-1]]
     return VloStep(np.array([row["plant.y"], row["plant.vx"], row["plant.vy"]]),

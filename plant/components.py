@@ -118,7 +118,8 @@ class SslipPlantComponent(Component):
         real("push_time", PARAMETER, "s", "time of a horizontal push on the hip (with "
              "push_impulse), >= 0", 0.0, valid=PUSH_RANGES["push_time"]),
         real("push_impulse", PARAMETER, "N.s", "impulse of that push, forward positive: the "
-             "hip's speed jumps by push_impulse / m at push_time; 0: no push", 0.0,
+             "hip's speed jumps by push_impulse / m at push_time (at the start if push_time is "
+             "the start time; never if before it); 0: no push", 0.0,
              valid=PUSH_RANGES["push_impulse"]),
         *(real(f"zeta_{leg}", INPUT, "N.m/rad",
                f"actual {leg} knee stiffness zeta0 + u, > 0 (Sec. III)", _S.zeta0)
@@ -149,6 +150,8 @@ class SslipPlantComponent(Component):
                                   rtol=self["rtol"], atol=self["atol"])
         self.sim.set_alpha0_next(self["alpha0_next"])
         self["event_time"] = math.nan
+        if self["push_impulse"] != 0.0 and self["push_time"] == self.time:
+            self.sim.push(self["push_impulse"])     # a push at the start
 
     def compute_outputs(self):
         _SSLIP_OUTPUTS.publish(self.values, self.sim.output_array())
@@ -168,8 +171,9 @@ class SslipPlantComponent(Component):
         v = self.values
         sim.set_inputs(v[_SSLIP_ZETA_L], v[_SSLIP_ZETA_R], v[_SSLIP_ALPHA0_NEXT])
         push_time = v[_SSLIP_PUSH_TIME]
-        if v[_SSLIP_PUSH_IMPULSE] != 0.0 and t < push_time <= t + h:
-            # a step over the push time (again after a rollback: the rule has no state)
+        if v[_SSLIP_PUSH_IMPULSE] != 0.0 and sim.t < push_time <= t + h:
+            # the step over the push time, by the simulator's own clock (part of its state,
+            # so a rollback repeats the push and grid round-off cannot apply it twice)
             events = sim.advance(push_time)
             if sim.running:
                 sim.push(v[_SSLIP_PUSH_IMPULSE])

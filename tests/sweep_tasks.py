@@ -13,5 +13,7 @@ def square(case: dict, shared: dict, timeout: float) -> dict:
         raise ValueError("13 is refused")
     if case["x"] == 99:
         time.sleep(60.0)          # a case that hangs
+    if case["x"] == 77:
+        os._exit(1)               # a case whose worker dies
     time.sleep(shared.get("pause", 0.0) if shared else 0.0)
     return {"outcome": "ok", "value": case["x"] ** 2}

@@ -1,4 +1,5 @@
 """Gait map of Fig. 3: its points, on the sweep engine (tests/test_sweep.py: resume, Ctrl-C), CSV + PNG."""
+import csv
 import json
 import math
 
@@ -30,10 +31,17 @@ def test_the_sweep_engine_writes_the_points_and_their_figure(tmp_path):
     assert (tmp_path / "m.png").stat().st_size > 10_000
 
 
-def test_a_point_out_of_time_is_marked_and_left_out_of_the_figure(tmp_path):
-    row = gait_map.gait_map_case({"alpha0_deg": 70.0, "zeta_n": 0.224, "beta0_deg": 170.0},
-                                 {"froude_max": 1.0}, timeout=1e-6)
-    assert row["outcome"] == "timeout"
+def test_a_point_out_of_time_is_marked_and_left_out_of_the_points(tmp_path):
+    case = {"alpha0_deg": 70.0, "zeta_n": 0.224, "beta0_deg": 170.0}
+    row = gait_map.gait_map_case(case, {"froude_max": 1.0}, timeout=1e-6)
+    assert row["outcome"] == "timeout" and row["n_gaits"] == 0   # the deadline was kept
+    with open(tmp_path / "m.csv", "w", newline="") as stream:
+        writer = csv.DictWriter(stream, fieldnames=gait_map.CSV_COLUMNS)
+        writer.writeheader()
+        writer.writerow({**case, **row})
+        writer.writerow({**case, "alpha0_deg": 65.0, **gait_map.gait_map_case(
+            {**case, "alpha0_deg": 65.0}, {"froude_max": 1.0}, timeout=60.0)})
+    assert [p.alpha0_deg for p in gait_map.read_csv(tmp_path / "m.csv")] == [65.0]
 
 
 def test_cli_gait_json(capsys):

@@ -1,8 +1,8 @@
 """Recovery maps (orchestration.robustness) and the push they apply (SslipPlant)."""
 import csv
+import json
 import math
 
-import numpy as np
 import pytest
 
 from orchestration.cli import main
@@ -37,14 +37,6 @@ def test_a_push_changes_the_momentum_by_its_impulse_and_nothing_else():
         pushed.do_step(k * h, h)
         calm.do_step(k * h, h)
     before = pushed.get_state()
-    # the push at mid-step: split the calm step there to compare at the push instant
-    calm_state = calm.get_state()
-    calm.sim.advance((k_push + 0.5) * h)
-    v_push, x_push = calm.sim.vx, calm.sim.x
-    calm.set_state(calm_state)
-    pushed.sim.advance((k_push + 0.5) * h)
-    assert pushed.sim.vx == v_push and pushed.sim.x == x_push   # not yet
-    pushed.set_state(before)
     pushed.do_step(k_push * h, h)
     calm.do_step(k_push * h, h)
     dv = value(pushed, "vx") - value(calm, "vx")
@@ -56,6 +48,24 @@ def test_a_push_changes_the_momentum_by_its_impulse_and_nothing_else():
     pushed.set_state(before)
     pushed.do_step(k_push * h, h)
     assert pushed.current_outputs() == after
+
+
+def test_a_push_on_a_communication_point_acts_once_there_also_at_the_start():
+    """On the grid k h (with its round-off) the push at t_k is in the step ending at t_k and
+    not again in the next; at the start time the initial state has it."""
+    h, impulse = 1e-3, 8.0
+    assert value(plant_with(push_time=0.0, push_impulse=impulse), "vx") == pytest.approx(
+        value(plant_with(), "vx") + impulse / 80.0)
+    k_push = 10
+    pushed, calm = plant_with(push_time=k_push * h, push_impulse=impulse), plant_with()
+    jumps = []
+    for k in range(k_push + 3):
+        pushed.do_step(k * h, h)
+        calm.do_step(k * h, h)
+        jumps.append(value(pushed, "vx") - value(calm, "vx"))
+    assert jumps[:k_push - 1] == [0.0] * (k_push - 1)
+    assert jumps[k_push - 1] == pytest.approx(impulse / 80.0, rel=1e-6)   # at its end
+    assert jumps[-1] == pytest.approx(impulse / 80.0, rel=1e-2)            # once
 
 
 def test_a_push_that_stops_the_hip_ends_the_motion_backwards():
@@ -137,8 +147,15 @@ def test_cli_writes_the_map_and_its_summary(numba_fmus, capsys, tmp_path):
     assert main(["robustness", "--disturbance", "mass", "--n-change", "2", "--change-max",
                  "0.05", "--output", str(tmp_path), "--no-progress", "--json",
                  "--workers", "2"]) == 0
-    out = capsys.readouterr().out
-    assert '"largest_tolerated"' in out
-    assert (tmp_path / "robustness.csv").exists()
+    summary = json.loads(capsys.readouterr().out)
+    with open(tmp_path / "robustness.csv", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [r["magnitude"] for r in rows] == ["-0.05", "0.05"]
+    assert summary["outcomes"] == {o: sum(r["outcome"] == o for r in rows)
+                                   for o in {r["outcome"] for r in rows}}
+    assert summary["largest_tolerated"] == largest_tolerated(rows)
     assert (tmp_path / "robustness_parameters.png").stat().st_size > 0
-    assert np.isclose(len((tmp_path / "robustness.csv").read_text().splitlines()), 3)
+    # the same folder for the other gait is refused (its rows would be taken for this one's)
+    assert main(["robustness", "--gait", "fast", "--disturbance", "mass", "--n-change", "2",
+                 "--change-max", "0.05", "--output", str(tmp_path), "--no-progress"]) == 2
+    assert "settings" in capsys.readouterr().err

@@ -67,6 +67,40 @@ def test_ctrl_c_keeps_the_finished_cases_and_a_rerun_resumes(tmp_path):
     assert [int(r["value"]) for r in rows] == [x * x for x in range(20, 60)]
 
 
+def test_a_dying_worker_costs_only_its_own_case(tmp_path):
+    rows = run_sweep(SQUARES, [{"x": x} for x in (1, 77, 2, 3)], tmp_path / "s.csv", {},
+                     workers=2)
+    assert [r["outcome"] for r in rows] == ["ok", "error: worker died", "ok", "ok"]
+    assert [r["value"] for r in rows] == ["1", "", "4", "9"]
+    assert [row[0] for row in rows_of(tmp_path / "s.csv")[1:]] == ["1", "77", "2", "3"]
+
+
+def test_timed_out_and_failed_cases_are_run_again_by_a_rerun(tmp_path):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    run_sweep(SQUARES, [{"x": 99}, {"x": 13}, {"x": 2}], tmp_path / "s.csv", {},
+              workers=2, timeout=0.2, grace=0.5)
+    rows = run_sweep(SQUARES, [{"x": 2}, {"x": 13}], tmp_path / "s.csv",
+                     {"marks": str(marks)}, workers=2)
+    assert [m.name.split("-")[0] for m in marks.iterdir()] == ["13"]   # 2 was done
+    assert rows[1]["outcome"].startswith("error: ValueError")
+
+
+def test_rows_of_other_cases_in_the_file_are_kept(tmp_path):
+    run_sweep(SQUARES, [{"x": 1}, {"x": 2}], tmp_path / "s.csv", {}, workers=2)
+    rows = run_sweep(SQUARES, [{"x": 3}], tmp_path / "s.csv", {}, workers=2)
+    assert [r["x"] for r in rows] == ["3"]
+    assert [row[0] for row in rows_of(tmp_path / "s.csv")[1:]] == ["3", "1", "2"]
+
+
+def test_a_csv_of_other_settings_is_refused(tmp_path):
+    run_sweep(SQUARES, [{"x": 1}], tmp_path / "s.csv", {}, settings={"gait": "slow"})
+    with pytest.raises(ValueError, match="settings"):
+        run_sweep(SQUARES, [{"x": 1}], tmp_path / "s.csv", {}, settings={"gait": "fast"})
+    assert run_sweep(SQUARES, [{"x": 2}], tmp_path / "s.csv", {},
+                     settings={"gait": "slow"})[0]["value"] == "4"
+
+
 def test_a_csv_of_another_sweep_is_refused(tmp_path):
     (tmp_path / "s.csv").write_text("a,b\n1,2\n")
     with pytest.raises(ValueError, match="columns"):
