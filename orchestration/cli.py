@@ -264,8 +264,11 @@ CHANGE_MAX_RANGE = Range(0.0, 1.0, open_low=True, open_high=True)
 
 def add_robustness_args(p: argparse.ArgumentParser):
     from .robustness import DISTURBANCES, GAITS
-    p.add_argument("--gait", choices=sorted(GAITS), default="slow",
-                   help="S-SLIP gait under the stiffness controller")
+    p.add_argument("--gait", choices=sorted(GAITS), default=None,
+                   help="S-SLIP gait under the stiffness controller (default slow)")
+    p.add_argument("--system", type=Path, default=None,
+                   help="instead of --gait, a system file walking one gait: instances plant "
+                        "(SslipPlant) and controller (StiffnessController, n_switches 0)")
     p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=list(DISTURBANCES),
                    help="push (impulse x phase), mass and/or stiffness (relative changes)")
     p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
@@ -291,9 +294,19 @@ def add_robustness_args(p: argparse.ArgumentParser):
 def cmd_robustness(args):
     import numpy as np
 
-    from .robustness import cases, largest_tolerated, plot_maps, robustness_map
+    from .robustness import Walk, cases, largest_tolerated, plot_maps, robustness_map
     from .sweep import SweepInterrupted, fmu_bundle
+    from .system import load_system
 
+    if args.system is not None and args.gait is not None:
+        raise ValueError("give --gait or --system, not both")
+    if args.system is not None:
+        try:
+            walk = Walk.of_system(load_system(args.system))
+        except ValueError as error:
+            raise ParameterError(f"--system {args.system}: {error}") from None
+    else:
+        walk = Walk.of_gait(args.gait or "slow")
     check_output_dir("--output", args.output)
     magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)
     phases = np.arange(args.n_phase) / args.n_phase
@@ -305,24 +318,24 @@ def cmd_robustness(args):
     csv_path = args.output / "robustness.csv"
     with output_lock("--output", args.output):
         try:
-            rows = robustness_map(args.gait, grid, csv_path, shared, args.scheduler,
+            rows = robustness_map(walk, grid, csv_path, shared, args.scheduler,
                                   args.workers, args.timeout,
                                   progress=not args.no_progress)
         except SweepInterrupted as stop:
             print(f"interrupted: {len(stop.rows)} finished cases kept in {csv_path}; run "
                   f"again to finish the others", file=sys.stderr)
             return 130
-        summary = {"gait": args.gait, "cases": len(rows),
+        summary = {"walk": walk.name, "cases": len(rows),
                    "outcomes": {o: sum(r["outcome"] == o for r in rows)
                                 for o in sorted({r["outcome"] for r in rows})},
                    "largest_tolerated": largest_tolerated(rows)}
         from .outputs import write_json
         write_json(args.output / "robustness_summary.json", summary)
-        figures = plot_maps(rows, args.output, args.gait)
+        figures = plot_maps(rows, args.output, walk.name)
     if args.json:
         print(json_text(summary, indent=2))
     else:
-        print(f"{args.gait} gait: {len(rows)} cases {summary['outcomes']}; largest tolerated: "
+        print(f"{walk.name}: {len(rows)} cases {summary['outcomes']}; largest tolerated: "
               + ", ".join(f"{k} {v:g}" if v is not None else f"{k} -"
                           for k, v in summary["largest_tolerated"].items())
               + f"; wrote {csv_path}, " + ", ".join(str(f) for f in figures))

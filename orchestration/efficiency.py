@@ -55,7 +55,7 @@ def efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
     spec = GaitSpec(base.alpha0, float(case["zeta_ref"]), base.beta0, base.froude,
                     base.y0_guess, f"{base.name} at zeta {case['zeta_ref']}")
     try:
-        target = _gait_of(spec)
+        target = Gait.on(spec, PAPER_SSLIP)
     except GaitNotFound:
         return {"outcome": "no_natural_gait"}
     system = gait_system(target)
@@ -68,12 +68,6 @@ def efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
     if measured is None:
         return {"outcome": "too_few_steps"}
     return {"outcome": "walked", **measured}
-
-
-def _gait_of(spec: GaitSpec) -> Gait:
-    p = PAPER_SSLIP
-    si = spec.find(p.lam1 / p.lam2).to_si(p.m, p.lam1, p.lam2, p.g)
-    return Gait(spec, si["y0"], si["vx0"], si["vy0"], si["period"])
 
 
 EFFICIENCY = Sweep(efficiency_case, KEYS, FIELDS)

@@ -1,6 +1,7 @@
 """Recovery maps of the controlled S-SLIP (``vskwalk robustness``): how large a disturbance
 each gait survives under the knee-stiffness controller (Sec. III), co-simulated through the
-master and the three FMUs of the gait-switch system with the gait's reference alone.
+master and the FMUs: a shipped gait on the gait-switch system with its reference alone, or a
+user's system file (:class:`Walk`).
 
 Disturbances (the CSV's ``disturbance, magnitude, phase``):
 
@@ -25,6 +26,8 @@ flight, leading_leg_leaves, fall, backwards).
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -33,12 +36,12 @@ from pathlib import Path
 import numpy as np
 
 from controller.references import FAST_GAIT, SLOW_GAIT, GaitSpec
-from plant.params import PAPER_SSLIP
+from plant.params import PAPER_SSLIP, SslipParams
 
 from . import gait_switch as gs
 from .master import CosimError, run
 from .sweep import Sweep, materialise, run_sweep
-from .system import load_system
+from .system import load_system, system_from_dict
 
 GAITS = {"slow": SLOW_GAIT, "fast": FAST_GAIT}
 DISTURBANCES = ("push", "mass", "stiffness")
@@ -73,7 +76,7 @@ class _Deadline:
 
 @dataclass(frozen=True)
 class Gait:
-    """A gait's SI values on the paper's S-SLIP: VLO start and period."""
+    """A gait's SI values on an S-SLIP: VLO start and period."""
 
     spec: GaitSpec
     y0: float
@@ -85,8 +88,12 @@ class Gait:
     def of(cls, name: str) -> "Gait":
         if name not in GAITS:
             raise ValueError(f"gait must be one of {list(GAITS)}, got {name!r}")
-        spec = GAITS[name]
-        p = PAPER_SSLIP
+        return cls.on(GAITS[name], PAPER_SSLIP)
+
+    @classmethod
+    def on(cls, spec: GaitSpec, params: SslipParams) -> "Gait":
+        """``spec``'s natural gait on the S-SLIP ``params`` (GaitNotFound if it has none)."""
+        p = params
         si = spec.find(p.lam1 / p.lam2).to_si(p.m, p.lam1, p.lam2, p.g)
         return cls(spec, si["y0"], si["vx0"], si["vy0"], si["period"])
 
@@ -104,14 +111,74 @@ def gait_system(gait: Gait):
     return system
 
 
-def disturbed_system(gait: Gait, disturbance: str, magnitude: float, phase: float,
+@dataclass(frozen=True)
+class Walk:
+    """What a map disturbs: an S-SLIP system walking one gait under the stiffness controller
+    (as a dict, so that it goes to workers as data), the gait it must keep (its natural VLO
+    height and speed on the system's plant), its period, and the plant's mass and the
+    controller's ζ0 that the parameter changes scale."""
+
+    name: str
+    system: dict
+    target_y: float
+    target_vx: float
+    period: float
+    m: float
+    zeta0: float
+
+    @classmethod
+    def of_gait(cls, name: str) -> "Walk":
+        """A shipped gait (GAITS) on the gait-switch system."""
+        return cls.of_system(gait_system(Gait.of(name)), f"{name} gait")
+
+    @classmethod
+    def of_system(cls, system, name: str | None = None) -> "Walk":
+        """A user's system: instances ``plant`` (SslipPlant) and ``controller``
+        (StiffnessController, walking its gait 1 alone: n_switches 0); the gait is the
+        controller's gait 1 on the plant's parameters."""
+        from controller.components import StiffnessControllerComponent
+        from plant.components import SslipPlantComponent
+        names = {c.name: c for c in system.components}
+        for instance, cls_ in (("plant", SslipPlantComponent),
+                               ("controller", StiffnessControllerComponent)):
+            if instance not in names or Path(names[instance].fmu).stem != cls_.model_name:
+                raise ValueError(f"system {system.name!r}: a recovery map needs an instance "
+                                 f"{instance!r} of {cls_.model_name}.fmu")
+        plant = _parameters(SslipPlantComponent, names["plant"])
+        controller = _parameters(StiffnessControllerComponent, names["controller"])
+        if controller["n_switches"] != 0:
+            raise ValueError(f"system {system.name!r}: the controller switches gaits "
+                             f"(n_switches = {controller['n_switches']}); a recovery map needs "
+                             f"one gait: set n_switches to 0")
+        params = SslipParams(m=plant["m"], lam1=plant["lam1"], lam2=plant["lam2"],
+                             beta0=plant["beta0"], g=plant["g"], zeta0=controller["zeta0"],
+                             beta_fall=plant["beta_fall"])
+        spec = GaitSpec(controller["gait1_alpha0"], controller["gait1_zeta"], params.beta0,
+                        controller["gait1_froude"], controller["gait1_y0_guess"])
+        gait = Gait.on(spec, params)
+        return cls(name or system.name, system.to_dict(), gait.y0, gait.vx0, gait.period,
+                   params.m, params.zeta0)
+
+    def settings(self) -> dict:
+        """What decides a case's result besides its keys (kept beside the CSV)."""
+        digest = hashlib.sha256(json.dumps(self.system, sort_keys=True).encode()).hexdigest()
+        return {"walk": self.name, "system": digest[:16]}
+
+
+def _parameters(component_class, component) -> dict:
+    """Every parameter of an instance: the system's values over the component's defaults."""
+    return {**{v.name: v.start for v in component_class.variables},
+            **component.parameters}
+
+
+def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: float,
                      push_vlo_time: float):
-    """``gait_system`` with one disturbance; returns (system, time it starts)."""
-    system = gait_system(gait)
+    """``walk``'s system with one disturbance; returns (system, time it starts)."""
+    system = system_from_dict(walk.system, source=walk.name)
     if disturbance == "push":
         if not 0.0 <= phase < 1.0:
             raise ValueError(f"push phase must lie in [0, 1), got {phase!r}")
-        start = push_vlo_time + phase * gait.period
+        start = push_vlo_time + phase * walk.period
         system.component("plant").parameters.update({"push_time": start,
                                                      "push_impulse": float(magnitude)})
         return system, start
@@ -119,10 +186,9 @@ def disturbed_system(gait: Gait, disturbance: str, magnitude: float, phase: floa
         raise ValueError(f"{disturbance} change must be > -1 (a factor 1 + magnitude > 0), "
                          f"got {magnitude!r}")
     if disturbance == "mass":
-        system.component("plant").parameters["m"] = PAPER_SSLIP.m * (1.0 + magnitude)
+        system.component("plant").parameters["m"] = walk.m * (1.0 + magnitude)
     elif disturbance == "stiffness":
-        parameters = system.component("controller").parameters
-        parameters["zeta0"] = PAPER_SSLIP.zeta0 * (1.0 + magnitude)
+        system.component("controller").parameters["zeta0"] = walk.zeta0 * (1.0 + magnitude)
     else:
         raise ValueError(f"disturbance must be one of {list(DISTURBANCES)}, got "
                          f"{disturbance!r}")
@@ -142,17 +208,16 @@ def classify(vlo_y, vlo_vx, target_y: float, target_vx: float, fell: bool) -> tu
 _NOMINAL: dict = {}
 
 
-def push_vlo_time(gait_name: str, fmu_dir) -> float:
-    """Time of the undisturbed gait's PUSH_STEP-th VLO (computed once per process)."""
-    key = (gait_name, str(fmu_dir))
+def push_vlo_time(walk: Walk, fmu_dir) -> float:
+    """Time of the undisturbed walk's PUSH_STEP-th VLO (computed once per process)."""
+    key = (json.dumps(walk.system, sort_keys=True), str(fmu_dir))
     if key not in _NOMINAL:
-        gait = Gait.of(gait_name)
-        result = run(gait_system(gait), fmu_dir, stop_time=(PUSH_STEP + 0.5) * gait.period,
-                     step=STEP)
+        result = run(system_from_dict(walk.system, source=walk.name), fmu_dir,
+                     stop_time=(PUSH_STEP + 0.5) * walk.period, step=STEP)
         times = [e.time for e in result.events if e.indicator == "ev_vlo"]
         if len(times) < PUSH_STEP:
-            raise RuntimeError(f"the undisturbed {gait_name} gait made {len(times)} VLOs in "
-                               f"{PUSH_STEP + 0.5} periods")
+            raise RuntimeError(f"the undisturbed walk {walk.name!r} made {len(times)} VLOs "
+                               f"in {PUSH_STEP + 0.5} periods ({result.stop_description()})")
         _NOMINAL[key] = times[PUSH_STEP - 1]
     return _NOMINAL[key]
 
@@ -164,15 +229,15 @@ def _fmu_dir(shared: dict):
 
 
 def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
-    """The sweep task: one disturbance of ``shared["gait"]`` through the FMUs (``shared``:
+    """The sweep task: one disturbance of ``shared["walk"]`` through the FMUs (``shared``:
     ``fmus`` as bytes, or ``fmu_dir``), labelled by :func:`classify`."""
     started = time.monotonic()
     fmu_dir = _fmu_dir(shared)
-    gait = Gait.of(shared["gait"])
-    t_vlo = push_vlo_time(shared["gait"], fmu_dir)
-    system, start = disturbed_system(gait, case["disturbance"], float(case["magnitude"]),
+    walk = shared["walk"]
+    t_vlo = push_vlo_time(walk, fmu_dir)
+    system, start = disturbed_system(walk, case["disturbance"], float(case["magnitude"]),
                                      float(case["phase"]), t_vlo)
-    stop_time = start + (HORIZON_STEPS + 1.5) * gait.period * HORIZON_MARGIN
+    stop_time = start + (HORIZON_STEPS + 1.5) * walk.period * HORIZON_MARGIN
     remaining = timeout - (time.monotonic() - started)
     try:
         result = run(system, fmu_dir, stop_time=stop_time, step=STEP,
@@ -187,7 +252,8 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
                            f"{result.stop_description()}")
     vlo = gs.vlo_rows(result)
     vlo = vlo[vlo["time"] > start + VLO_CLEARANCE]
-    outcome, steps = classify(vlo["plant.y"], vlo["plant.vx"], gait.y0, gait.vx0, fell)
+    outcome, steps = classify(vlo["plant.y"], vlo["plant.vx"], walk.target_y,
+                              walk.target_vx, fell)
     # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
     failure = result.stop_description().rsplit(": ", 1)[-1] if fell else ""
     return {"outcome": outcome, "steps": steps, "failure": failure}
@@ -209,14 +275,13 @@ def cases(disturbances, push_magnitudes, phases, changes) -> list[dict]:
     return out
 
 
-def robustness_map(gait: str, cases_: list[dict], csv_path, shared: dict,
+def robustness_map(walk: Walk, cases_: list[dict], csv_path, shared: dict,
                    scheduler: str = "processes", workers=None, timeout: float = 60.0,
                    progress: bool = False) -> list[dict]:
-    """Run ``cases_`` for ``gait`` (see :func:`robustness_case`) into ``csv_path``."""
-    Gait.of(gait)
-    return run_sweep(ROBUSTNESS, cases_, csv_path, {**shared, "gait": gait},
+    """Run ``cases_`` for ``walk`` (see :func:`robustness_case`) into ``csv_path``."""
+    return run_sweep(ROBUSTNESS, cases_, csv_path, {**shared, "walk": walk},
                      scheduler=scheduler, workers=workers, timeout=timeout,
-                     progress=progress, settings={"sweep": "robustness", "gait": gait})
+                     progress=progress, settings={"sweep": "robustness", **walk.settings()})
 
 
 def largest_tolerated(rows: list[dict]) -> dict:
@@ -242,7 +307,7 @@ def largest_tolerated(rows: list[dict]) -> dict:
     return summary
 
 
-def plot_maps(rows: list[dict], folder: Path, gait: str) -> list[Path]:
+def plot_maps(rows: list[dict], folder: Path, name: str) -> list[Path]:
     """``robustness_push.png`` (outcome over phase × impulse, steps to recover written in
     the recovered cells) and ``robustness_parameters.png`` (outcome over the change)."""
     from matplotlib.colors import ListedColormap
@@ -267,7 +332,7 @@ def plot_maps(rows: list[dict], folder: Path, gait: str) -> list[Path]:
                       vmax=3.5, shading="flat")
         ax.set_xlabel("phase of the step at which the push acts (from VLO)")
         ax.set_ylabel("push impulse (N s, forward +)")
-        ax.set_title(f"{gait} gait: recovery from a push (numbers: steps to recover)")
+        ax.set_title(f"{name}: recovery from a push (numbers: steps to recover)")
         _legend(ax, plt, colours)
         written.append(folder / "robustness_push.png")
         save_figure(fig, written[-1])
@@ -289,7 +354,7 @@ def plot_maps(rows: list[dict], folder: Path, gait: str) -> list[Path]:
             ax.set_ylabel(kind)
             ax.set_xlabel(f"change of {'hip mass' if kind == 'mass' else 'knee stiffness ζ0'}"
                           f" (%)")
-        axes[0, 0].set_title(f"{gait} gait: recovery from a parameter change")
+        axes[0, 0].set_title(f"{name}: recovery from a parameter change")
         _legend(axes[0, 0], plt, colours)
         fig.tight_layout()
         written.append(folder / "robustness_parameters.png")

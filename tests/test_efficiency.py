@@ -7,7 +7,7 @@ import pytest
 from controller.references import GaitSpec
 from orchestration import gait_switch as gs
 from orchestration.cli import main
-from orchestration.efficiency import STEPS, _gait_of, cost_of_transport
+from orchestration.efficiency import STEPS, cost_of_transport
 from orchestration.master import run
 from orchestration.robustness import Gait, gait_system
 from plant.params import PAPER_SSLIP as P
@@ -19,7 +19,7 @@ def test_the_actuators_net_work_is_the_plants_energy_change(zeta_ref):
     sum of their E_act outputs is the change of the plant's E_total, and the positive part
     alone is what the cost of transport counts."""
     base = Gait.of("slow").spec
-    target = _gait_of(GaitSpec(base.alpha0, zeta_ref, base.beta0, base.froude, base.y0_guess))
+    target = Gait.on(GaitSpec(base.alpha0, zeta_ref, base.beta0, base.froude, base.y0_guess), P)
     system = gait_system(target)
     system.component("controller").parameters["zeta0"] = P.zeta0
     result = run(system, None, stop_time=8.0, step=1e-3, backend="local")

@@ -6,8 +6,8 @@ import math
 import pytest
 
 from orchestration.cli import main
-from orchestration.robustness import (HORIZON_STEPS, RECOVERY_STEPS, classify, largest_tolerated,
-                                      robustness_map)
+from orchestration.robustness import (HORIZON_STEPS, RECOVERY_STEPS, Walk, classify,
+                                      gait_system, Gait, largest_tolerated, robustness_map)
 from orchestration.sweep import fmu_bundle
 from plant.components import SslipPlantComponent as Plant
 
@@ -116,8 +116,8 @@ SMALL_MAP = [{"disturbance": "push", "magnitude": m, "phase": p}
 
 
 def test_a_small_map_through_the_fmus(numba_fmus, tmp_path):
-    rows = robustness_map("slow", SMALL_MAP, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
-                          workers=2)
+    rows = robustness_map(Walk.of_gait("slow"), SMALL_MAP, tmp_path / "r.csv",
+                          {"fmu_dir": str(numba_fmus)}, workers=2)
     outcomes = {(r["magnitude"], r["phase"]): r["outcome"] for r in rows}
     assert outcomes[("10.0", "0.0")] == outcomes[("10.0", "0.5")] == "recovered"
     assert outcomes[("-45.0", "0.0")] == "fell"          # stopped: 0.56 m/s taken of 0.81
@@ -131,11 +131,31 @@ def test_a_small_map_through_the_fmus(numba_fmus, tmp_path):
 @pytest.mark.slow
 def test_the_map_is_the_same_on_a_local_dask_cluster(numba_fmus, tmp_path):
     """The FMU files go to the workers as bytes (written once into their cache)."""
-    robustness_map("slow", SMALL_MAP, tmp_path / "p.csv", {"fmu_dir": str(numba_fmus)},
+    walk = Walk.of_gait("slow")
+    robustness_map(walk, SMALL_MAP, tmp_path / "p.csv", {"fmu_dir": str(numba_fmus)},
                    workers=2)
-    robustness_map("slow", SMALL_MAP, tmp_path / "d.csv", {"fmus": fmu_bundle(numba_fmus)},
+    robustness_map(walk, SMALL_MAP, tmp_path / "d.csv", {"fmus": fmu_bundle(numba_fmus)},
                    scheduler="local", workers=2)
     assert (tmp_path / "p.csv").read_bytes() == (tmp_path / "d.csv").read_bytes()
+
+
+def test_a_users_system_file_is_mapped_as_its_gait(numba_fmus, tmp_path, capsys):
+    """A system file of the fast gait (written from the shipped one) gives the rows the
+    --gait fast map gives; a system that switches gaits is refused."""
+    path = tmp_path / "fast.json"
+    gait_system(Gait.of("fast")).to_json(path)
+    argv = ["robustness", "--disturbance", "push", "--n-magnitude", "2", "--push-max", "5",
+            "--n-phase", "1", "--no-progress", "--workers", "2"]
+    assert main([*argv, "--system", str(path), "--output", str(tmp_path / "a")]) == 0
+    assert main([*argv, "--gait", "fast", "--output", str(tmp_path / "b")]) == 0
+    assert ((tmp_path / "a" / "robustness.csv").read_text()
+            == (tmp_path / "b" / "robustness.csv").read_text())
+    capsys.readouterr()
+    switching = gait_system(Gait.of("fast"))
+    switching.component("controller").parameters["n_switches"] = 2
+    switching.to_json(path)
+    assert main([*argv, "--system", str(path), "--output", str(tmp_path / "c")]) == 2
+    assert "n_switches" in capsys.readouterr().err
 
 
 def test_cli_refuses_a_bad_scheduler(capsys, tmp_path):
