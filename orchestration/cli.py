@@ -227,11 +227,33 @@ def cmd_gait_map(args):
     return 0
 
 
+# --- one controlled S-SLIP gait: a shipped one or a user's system file -------------------------
+def add_one_gait_args(p: argparse.ArgumentParser, gaits) -> None:
+    p.add_argument("--gait", choices=sorted(gaits), default=None,
+                   help="S-SLIP gait under the stiffness controller (Sec. IV's slow or fast "
+                        "natural gait; default slow)")
+    p.add_argument("--system", type=Path, default=None,
+                   help="instead of --gait, a system file walking one gait: instances plant "
+                        "(SslipPlant) and controller (StiffnessController, n_switches 0)")
+
+
+def one_gait(args, kind):
+    """``kind.of_gait`` of --gait or ``kind.of_system`` of the --system file."""
+    from .system import load_system
+    if args.system is not None and args.gait is not None:
+        raise ValueError("give --gait or --system, not both")
+    if args.system is None:
+        return kind.of_gait(args.gait or "slow")
+    try:
+        return kind.of_system(load_system(args.system))
+    except ValueError as error:
+        raise ParameterError(f"--system {args.system}: {error}") from None
+
+
 # --- vskwalk stability --------------------------------------------------------------------
 def add_stability_args(p: argparse.ArgumentParser):
     from .stability import GAITS
-    p.add_argument("--gait", choices=sorted(GAITS), default="slow",
-                   help="S-SLIP gait (Sec. IV's slow or fast natural gait)")
+    add_one_gait_args(p, GAITS)
     p.add_argument("--step", type=number(STEP_RANGE), default=1e-3,
                    help="communication step h of the sampled-data controller (s)")
     p.add_argument("--output", type=Path, default=None,
@@ -242,11 +264,12 @@ def add_stability_args(p: argparse.ArgumentParser):
 @command("stability", "Floquet multipliers at VLO (open and closed loop) and the gait "
                       "sensitivity norm of an S-SLIP gait")
 def cmd_stability(args):
-    from .stability import format_report, stability
+    from .stability import ControlledGait, format_report, stability
 
+    walk = one_gait(args, ControlledGait)
     if args.output is not None:
         check_output_dir("--output", args.output)
-    report = stability(args.gait, args.step)
+    report = stability(walk, args.step)
     if args.output is not None:
         from .outputs import write_json
         from .plots import plot_stability_convergence
@@ -264,11 +287,7 @@ CHANGE_MAX_RANGE = Range(0.0, 1.0, open_low=True, open_high=True)
 
 def add_robustness_args(p: argparse.ArgumentParser):
     from .robustness import DISTURBANCES, GAITS
-    p.add_argument("--gait", choices=sorted(GAITS), default=None,
-                   help="S-SLIP gait under the stiffness controller (default slow)")
-    p.add_argument("--system", type=Path, default=None,
-                   help="instead of --gait, a system file walking one gait: instances plant "
-                        "(SslipPlant) and controller (StiffnessController, n_switches 0)")
+    add_one_gait_args(p, GAITS)
     p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=list(DISTURBANCES),
                    help="push (impulse x phase), mass and/or stiffness (relative changes)")
     p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
@@ -296,17 +315,8 @@ def cmd_robustness(args):
 
     from .robustness import Walk, cases, largest_tolerated, plot_maps, robustness_map
     from .sweep import SweepInterrupted, fmu_bundle
-    from .system import load_system
 
-    if args.system is not None and args.gait is not None:
-        raise ValueError("give --gait or --system, not both")
-    if args.system is not None:
-        try:
-            walk = Walk.of_system(load_system(args.system))
-        except ValueError as error:
-            raise ParameterError(f"--system {args.system}: {error}") from None
-    else:
-        walk = Walk.of_gait(args.gait or "slow")
+    walk = one_gait(args, Walk)
     check_output_dir("--output", args.output)
     magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)
     phases = np.arange(args.n_phase) / args.n_phase

@@ -175,7 +175,7 @@ def plot_stability_convergence(report: dict, path: Path) -> None:
     ax.axvline(report["delta"], color="gray", lw=0.8, ls=":", label="δ reported")
     ax.set_xlabel("perturbation δ (units L0, √(g L0))")
     ax.set_ylabel("|closed-loop multiplier|")
-    ax.set_title(f"{report['gait']} gait: closed-loop multipliers at VLO")
+    ax.set_title(f"{report['gait']}: closed-loop multipliers at VLO")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     save_figure(fig, path)

@@ -133,28 +133,9 @@ class Walk:
 
     @classmethod
     def of_system(cls, system, name: str | None = None) -> "Walk":
-        """A user's system: instances ``plant`` (SslipPlant) and ``controller``
-        (StiffnessController, walking its gait 1 alone: n_switches 0); the gait is the
-        controller's gait 1 on the plant's parameters."""
-        from controller.components import StiffnessControllerComponent
-        from plant.components import SslipPlantComponent
-        names = {c.name: c for c in system.components}
-        for instance, cls_ in (("plant", SslipPlantComponent),
-                               ("controller", StiffnessControllerComponent)):
-            if instance not in names or Path(names[instance].fmu).stem != cls_.model_name:
-                raise ValueError(f"system {system.name!r}: a recovery map needs an instance "
-                                 f"{instance!r} of {cls_.model_name}.fmu")
-        plant = _parameters(SslipPlantComponent, names["plant"])
-        controller = _parameters(StiffnessControllerComponent, names["controller"])
-        if controller["n_switches"] != 0:
-            raise ValueError(f"system {system.name!r}: the controller switches gaits "
-                             f"(n_switches = {controller['n_switches']}); a recovery map needs "
-                             f"one gait: set n_switches to 0")
-        params = SslipParams(m=plant["m"], lam1=plant["lam1"], lam2=plant["lam2"],
-                             beta0=plant["beta0"], g=plant["g"], zeta0=controller["zeta0"],
-                             beta_fall=plant["beta_fall"])
-        spec = GaitSpec(controller["gait1_alpha0"], controller["gait1_zeta"], params.beta0,
-                        controller["gait1_froude"], controller["gait1_y0_guess"])
+        """A user's system (:func:`one_gait_parts`); the gait to keep is the controller's
+        gait 1 on the plant's parameters."""
+        spec, params, _ = one_gait_parts(system)
         gait = Gait.on(spec, params)
         return cls(name or system.name, system.to_dict(), gait.y0, gait.vx0, gait.period,
                    params.m, params.zeta0)
@@ -163,6 +144,34 @@ class Walk:
         """What decides a case's result besides its keys (kept beside the CSV)."""
         digest = hashlib.sha256(json.dumps(self.system, sort_keys=True).encode()).hexdigest()
         return {"walk": self.name, "system": digest[:16]}
+
+
+def one_gait_parts(system) -> tuple[GaitSpec, SslipParams, dict]:
+    """(the controller's gait 1, the plant's S-SLIP with the controller's ζ0, every
+    controller parameter) of a system with instances ``plant`` (SslipPlant) and
+    ``controller`` (StiffnessController) walking one gait (n_switches 0); ValueError naming
+    what is missing."""
+    from controller.components import StiffnessControllerComponent
+    from plant.components import SslipPlantComponent
+    names = {c.name: c for c in system.components}
+    for instance, component_class in (("plant", SslipPlantComponent),
+                                      ("controller", StiffnessControllerComponent)):
+        if (instance not in names
+                or Path(names[instance].fmu).stem != component_class.model_name):
+            raise ValueError(f"system {system.name!r}: needs an instance {instance!r} of "
+                             f"{component_class.model_name}.fmu")
+    plant = _parameters(SslipPlantComponent, names["plant"])
+    controller = _parameters(StiffnessControllerComponent, names["controller"])
+    if controller["n_switches"] != 0:
+        raise ValueError(f"system {system.name!r}: the controller switches gaits (n_switches "
+                         f"= {controller['n_switches']}); one gait is needed: set n_switches "
+                         f"to 0")
+    params = SslipParams(m=plant["m"], lam1=plant["lam1"], lam2=plant["lam2"],
+                         beta0=plant["beta0"], g=plant["g"], zeta0=controller["zeta0"],
+                         beta_fall=plant["beta_fall"])
+    spec = GaitSpec(controller["gait1_alpha0"], controller["gait1_zeta"], params.beta0,
+                    controller["gait1_froude"], controller["gait1_y0_guess"])
+    return spec, params, controller
 
 
 def _parameters(component_class, component) -> dict:

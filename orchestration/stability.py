@@ -89,22 +89,58 @@ def _next_vlo(result) -> VloStep:
                    float(vlos[0]), float(row["plant.x"]))
 
 
-class ClosedLoopMap:
-    """P(z): one controlled step of the gait ``spec`` from VLO state z (see the module
-    docstring); ``controller`` "sampled" (communication step ``step``) or "continuous"."""
+@dataclass(frozen=True)
+class ControlledGait:
+    """An S-SLIP walking one gait under the stiffness controller: the gait (its reference),
+    the plant, and the law with its gains and its own model of the plant."""
 
-    def __init__(self, spec: GaitSpec, params: SslipParams = PAPER_PARAMS,
-                 controller: str = "sampled", step: float = 1e-3):
+    name: str
+    spec: GaitSpec
+    params: SslipParams
+    law: LawParams
+
+    @classmethod
+    def of_gait(cls, name: str) -> "ControlledGait":
+        if name not in GAITS:
+            raise ValueError(f"gait must be one of {list(GAITS)}, got {name!r}")
+        p = PAPER_PARAMS
+        return cls(f"{name} gait", GAITS[name], p,
+                   LawParams(p.m, p.g, p.lam1, p.lam2, p.beta0, p.zeta0))
+
+    @classmethod
+    def of_system(cls, system) -> "ControlledGait":
+        """A user's system (orchestration.robustness.one_gait_parts): the plant's
+        parameters, the controller's gait 1 and law."""
+        from .robustness import one_gait_parts
+        spec, params, c = one_gait_parts(system)
+        law = LawParams(c["m"], c["g"], c["lam1"], c["lam2"], c["beta0"], c["zeta0"],
+                        eps=c["eps"], kp=c["kp"], kd=c["kd"], kv=c["kv"],
+                        zeta_min=c["zeta_min"], zeta_max=c["zeta_max"], mu=c["mu"])
+        return cls(system.name, spec, params, law)
+
+    @property
+    def model(self) -> SslipParams:
+        """The plant as the law models it (its reference is fitted on it, as the
+        StiffnessController does)."""
+        w = self.law
+        return SslipParams(m=w.m, g=w.g, lam1=w.lam1, lam2=w.lam2, beta0=w.beta0,
+                           zeta0=w.zeta0)
+
+
+class ClosedLoopMap:
+    """P(z): one controlled step of ``walk`` from VLO state z (see the module docstring);
+    ``controller`` "sampled" (communication step ``step``) or "continuous"."""
+
+    def __init__(self, walk: ControlledGait, controller: str = "sampled", step: float = 1e-3):
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {list(CONTROLLERS)}, got "
                              f"{controller!r}")
+        spec, params, law = walk.spec, walk.params, walk.law
         self.spec, self.params, self.controller = spec, params, controller
         self.step = check_positive("step", step)
         self.gait = spec.find(params.lam1 / params.lam2).to_si(params.m, params.lam1,
                                                                params.lam2, params.g)
-        reference = reference_for(spec, params)
-        law = LawParams(params.m, params.g, params.lam1, params.lam2, params.beta0,
-                        params.zeta0)
+        reference = reference_for(spec, walk.model)
         self._compiled = CompiledController.build(law, [reference], [])
         self._plain = StiffnessController(law, GaitSchedule([reference], []))
         self.horizon = 1.6 * self.gait["period"]   # one step and a margin
@@ -241,17 +277,14 @@ def convergence(step_map: ClosedLoopMap, z, deltas=CONVERGENCE_DELTAS) -> list[d
     return rows
 
 
-def stability(gait: str, step: float = 1e-3, params: SslipParams = PAPER_PARAMS,
-              with_convergence: bool = True) -> dict:
-    """Everything ``vskwalk stability`` reports for the S-SLIP gait ``gait``."""
-    if gait not in GAITS:
-        raise ValueError(f"gait must be one of {list(GAITS)}, got {gait!r}")
-    spec = GAITS[gait]
-    report = {"gait": gait, "step": step, "delta": DELTA,
+def stability(walk: ControlledGait, step: float = 1e-3, with_convergence: bool = True) -> dict:
+    """Everything ``vskwalk stability`` reports for ``walk``."""
+    spec, params = walk.spec, walk.params
+    report = {"gait": walk.name, "step": step, "delta": DELTA,
               "open_loop_multipliers": pairs(open_loop_multipliers(spec, params)),
               "open_loop_multipliers_ivp": pairs(open_loop_multipliers_ivp(spec, params))}
     for controller in CONTROLLERS:
-        step_map = ClosedLoopMap(spec, params, controller, step)
+        step_map = ClosedLoopMap(walk, controller, step)
         z = fixed_point(step_map, step_map.natural_vlo, step_map.scale)
         lin = linearise(step_map, z, step_map.scale)
         key = "closed_loop" if controller == "sampled" else "continuous"
@@ -267,7 +300,7 @@ def stability(gait: str, step: float = 1e-3, params: SslipParams = PAPER_PARAMS,
                 report["convergence"] = convergence(step_map, z)
         else:
             report["continuous_gait_sensitivity_norm"] = norms
-    report["natural_vlo"] = ClosedLoopMap(spec, params, "sampled", step).natural_vlo.tolist()
+    report["natural_vlo"] = ClosedLoopMap(walk, "sampled", step).natural_vlo.tolist()
     return report
 
 
@@ -277,7 +310,7 @@ def format_report(report: dict) -> str:
     moduli = "  ".join(f"{m:.4f}" for m in report["closed_loop_moduli"])
     gsn = report["gait_sensitivity_norm"]
     return "\n".join([
-        f"stability of the {report['gait']} gait (VLO section, h = {report['step'] * 1e3:g} ms)",
+        f"stability of the {report['gait']} (VLO section, h = {report['step'] * 1e3:g} ms)",
         f"  open loop (energy surface):   {show(report['open_loop_multipliers'])}",
         f"    solve_ivp map:              {show(report['open_loop_multipliers_ivp'])}",
         f"  closed loop, sampled-data:    {show(report['closed_loop_multipliers'])}"

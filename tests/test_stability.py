@@ -6,9 +6,12 @@ import numpy as np
 import pytest
 
 from orchestration.cli import main
-from orchestration.stability import (DISTURBANCES, GAITS, ClosedLoopMap, fixed_point,
-                                     gait_sensitivity_norm, linearise, open_loop_multipliers,
-                                     open_loop_multipliers_ivp)
+from orchestration.robustness import Gait, gait_system
+from orchestration.stability import (DISTURBANCES, GAITS, ClosedLoopMap, ControlledGait,
+                                     fixed_point, gait_sensitivity_norm, linearise,
+                                     open_loop_multipliers, open_loop_multipliers_ivp,
+                                     stability)
+from orchestration.system import load_system
 
 
 @pytest.mark.parametrize("gait", sorted(GAITS))
@@ -21,7 +24,7 @@ def test_open_loop_multipliers_agree_with_a_solve_ivp_map(gait):
 
 @pytest.fixture(scope="module", params=sorted(GAITS))
 def closed_loop(request):
-    step_map = ClosedLoopMap(GAITS[request.param])
+    step_map = ClosedLoopMap(ControlledGait.of_gait(request.param))
     z = fixed_point(step_map, step_map.natural_vlo, step_map.scale)
     return step_map, z, linearise(step_map, z, step_map.scale)
 
@@ -67,13 +70,13 @@ def test_the_gait_sensitivity_norm_is_that_of_the_nonlinear_response(closed_loop
 
 def test_sampled_multipliers_approach_the_continuous_law_as_h_shrinks():
     """First order in h (the hold): each halving of h about halves the distance."""
-    spec = GAITS["fast"]
-    continuous = ClosedLoopMap(spec, controller="continuous")
+    walk = ControlledGait.of_gait("fast")
+    continuous = ClosedLoopMap(walk, controller="continuous")
     z = fixed_point(continuous, continuous.natural_vlo, continuous.scale)
     limit = linearise(continuous, z, continuous.scale).multipliers[0]
     distances = []
     for h in (1e-3, 5e-4, 2.5e-4):
-        sampled = ClosedLoopMap(spec, step=h)
+        sampled = ClosedLoopMap(walk, step=h)
         zh = fixed_point(sampled, sampled.natural_vlo, sampled.scale)
         distances.append(abs(linearise(sampled, zh, sampled.scale).multipliers[0] - limit))
     assert distances[0] > distances[1] > distances[2]
@@ -88,6 +91,21 @@ def test_cli_prints_the_multipliers_as_pairs(capsys, tmp_path):
     assert set(report["gait_sensitivity_norm"]) == {"push", "ground_drop"}
     assert json.loads((tmp_path / "stability.json").read_text()) == report
     assert (tmp_path / "stability_convergence.png").stat().st_size > 0
+
+
+def test_a_users_system_file_is_its_gait(tmp_path):
+    """The shipped slow-gait system written to a file gives the multipliers of --gait slow;
+    changing a gain in the file changes them."""
+    path = tmp_path / "slow.json"
+    gait_system(Gait.of("slow")).to_json(path)
+    shipped = stability(ControlledGait.of_gait("slow"), with_convergence=False)
+    from_file = stability(ControlledGait.of_system(load_system(path)), with_convergence=False)
+    assert from_file["closed_loop_multipliers"] == shipped["closed_loop_multipliers"]
+    system = load_system(path)
+    system.component("controller").parameters["kv"] = 10.0
+    softer = stability(ControlledGait.of_system(system), with_convergence=False)
+    assert softer["closed_loop_multipliers"] != shipped["closed_loop_multipliers"]
+    assert softer["open_loop_multipliers"] == shipped["open_loop_multipliers"]
 
 
 def test_cli_refuses_an_unknown_gait(capsys):
