@@ -29,6 +29,7 @@ from .biped_controller import (BIPED_CONTROL_RANGES, HIP_DS_MODES, HIP_IN_DS_RAN
                                BipedControlParams, BipedController)
 from .gait_controller import (BLEND_CURVE_RANGE, BLEND_CURVES, BLEND_STEPS_RANGE,
                               SWITCH_METHOD_RANGE, SWITCH_METHODS, SWITCH_X_RANGE, GaitSchedule,
+                              PHASE_ORIGIN_RANGE, PHASE_ORIGINS,
                               StiffnessController)
 from .references import (FAST_GAIT, SLOW_GAIT, GaitSpec, read_reference_file,
                          reference_from_json)
@@ -148,6 +149,9 @@ class StiffnessControllerComponent(SampledController):
         integer("switch_method", PARAMETER, "0 blend over blend_steps footfalls, 1 abrupt", 0,
                 valid=SWITCH_METHOD_RANGE),
         boolean("enabled", PARAMETER, "false: u = 0 (errors still reported)", True),
+        integer("phase_origin", PARAMETER, "reference phase s measured from: 0 the most "
+                "recent footfall (eq. 11), 1 the first footfall (forward position from the "
+                "start)", 0, valid=PHASE_ORIGIN_RANGE),
         *(real(name, INPUT, unit, text, 0.0) for name, unit, text in STIFFNESS_INPUTS),
         *(integer(name, INPUT, text, start) for name, text, start in STIFFNESS_INTEGER_INPUTS),
         *(real(name, OUTPUT, unit, text, depends_on=_ALL_INPUTS)
@@ -172,7 +176,8 @@ class StiffnessControllerComponent(SampledController):
                                 blend_steps=self["blend_steps"],
                                 method=SWITCH_METHODS[self["switch_method"]],
                                 curve=BLEND_CURVES[self["blend_curve"]])
-        self.controller = StiffnessController(self._law(), schedule, enabled=self["enabled"])
+        self.controller = StiffnessController(self._law(), schedule, enabled=self["enabled"],
+                                              phase_origin=PHASE_ORIGINS[self["phase_origin"]])
 
     def compute_initial_outputs(self):
         """The passive gait-1 commands."""

@@ -36,6 +36,12 @@ SWITCH_X_RANGE = FINITE
 BLEND_STEPS_RANGE = Range(1)
 SWITCH_METHOD_RANGE = one_of(*range(len(SWITCH_METHODS)), labels=SWITCH_METHODS)
 BLEND_CURVE_RANGE = one_of(*range(len(BLEND_CURVES)), labels=BLEND_CURVES)
+# Where the reference's phase s (eq. 11) is measured from: the most recent footfall (s = x −
+# c_last, the default) or the first footfall of the run, so that s is the forward position
+# from the start and the periodic reference runs on whatever the feet do (the paper's
+# original parametrisation, Sec. III); the controller's Integer parameter is the index
+PHASE_ORIGINS = ("footfall", "start")
+PHASE_ORIGIN_RANGE = one_of(*range(len(PHASE_ORIGINS)), labels=PHASE_ORIGINS)
 
 
 @dataclass(frozen=True)
@@ -117,6 +123,8 @@ class StiffnessController(PlainState):
     last_footfall: float = math.nan
     footfalls: int = 0
     enabled: bool = True
+    phase_origin: str = "footfall"
+    first_footfall: float = math.nan
 
     def weight(self, blend_k=None) -> float:
         """Weight of the next gait after k footfalls of the blend (default: the current k)."""
@@ -136,6 +144,8 @@ class StiffnessController(PlainState):
         return seg, k
 
     def on_footfall(self, c_new: float):
+        if math.isnan(self.first_footfall):
+            self.first_footfall = c_new
         if not math.isnan(self.last_footfall):
             self.segment, self.blend_k = self._after_footfall(c_new)
             self.footfalls += 1
@@ -162,14 +172,15 @@ class StiffnessController(PlainState):
             self.on_footfall(c_last)
         ev_eps = eps_indicator(phase, x, feet[0], self.law.eps)
         ref = self.schedule.reference(self.segment, self.blend_k)
+        s = x - (c_last if self.phase_origin == "footfall" else self.first_footfall)
         if not self.enabled:
-            y_ref, _, _, v_ref, _ = ref.evaluate(x - c_last)
+            y_ref, _, _, v_ref, _ = ref.evaluate(s)
             return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - y_ref, vx - v_ref, ev_eps,
                                 ref)
         double_support = len(feet) == 2
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
             x, y, vx, vy, feet[0], c_last if double_support else math.nan, double_support,
-            x - c_last, math.nan, ref.kernel_data, self.law.kernel_data)
+            s, math.nan, ref.kernel_data, self.law.kernel_data)
         return self._output(u1, u2, stance_leg, regime, h1, h2, ev_eps, ref)
 
     def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps, ref=None) -> ControlOutput:

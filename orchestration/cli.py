@@ -286,8 +286,12 @@ CHANGE_MAX_RANGE = Range(0.0, 1.0, open_low=True, open_high=True)
 
 
 def add_robustness_args(p: argparse.ArgumentParser):
+    from controller.gait_controller import PHASE_ORIGINS
     from .robustness import DISTURBANCES, GAITS
     add_one_gait_args(p, GAITS)
+    p.add_argument("--phase-origin", choices=PHASE_ORIGINS, default=None,
+                   help="where the reference's phase is measured from: the most recent "
+                        "footfall (the controller's default) or the start (forward position)")
     p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=list(DISTURBANCES),
                    help="push (impulse x phase), mass and/or stiffness (relative changes)")
     p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
@@ -313,10 +317,13 @@ def add_robustness_args(p: argparse.ArgumentParser):
 def cmd_robustness(args):
     import numpy as np
 
+    from controller.gait_controller import PHASE_ORIGINS
     from .robustness import Walk, cases, largest_tolerated, plot_maps, robustness_map
     from .sweep import SweepInterrupted, fmu_bundle
 
     walk = one_gait(args, Walk)
+    if args.phase_origin is not None:
+        walk = walk.with_controller(phase_origin=PHASE_ORIGINS.index(args.phase_origin))
     check_output_dir("--output", args.output)
     magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)
     phases = np.arange(args.n_phase) / args.n_phase

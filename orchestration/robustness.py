@@ -30,6 +30,7 @@ import hashlib
 import json
 import math
 import time
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -139,6 +140,14 @@ class Walk:
         gait = Gait.on(spec, params)
         return cls(name or system.name, system.to_dict(), gait.y0, gait.vx0, gait.period,
                    params.m, params.zeta0)
+
+    def with_controller(self, **parameters) -> "Walk":
+        """The same walk with controller parameters set (e.g. phase_origin)."""
+        system = json.loads(json.dumps(self.system))
+        for component in system["components"]:
+            if component["name"] == "controller":
+                component.setdefault("parameters", {}).update(parameters)
+        return dataclasses.replace(self, system=system)
 
     def settings(self) -> dict:
         """What decides a case's result besides its keys (kept beside the CSV)."""

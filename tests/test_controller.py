@@ -521,3 +521,21 @@ def test_compiled_kernels_equal_plain_python_to_the_bit(refs, law, paper_params,
     regimes = {out[2] for out in compiled[:-201] if isinstance(out[2], int)}
     assert regimes == {REGIME_HEIGHT, REGIME_VELOCITY, REGIME_DOUBLE}
     assert {out["segment"] for out in compiled[-201:]} == {0, 1, 2}      # segments walked
+
+
+def test_the_reference_phase_from_the_start_ignores_later_footfalls():
+    """phase_origin "start": s = x − (first footfall), so after a footfall at c the height
+    error is y − y*(x − c_first), not y − y*(x − c)."""
+    from controller.gait_controller import GaitSchedule, StiffnessController
+    from controller.references import SLOW_GAIT, reference_for
+    from controller.stiffness_law import LawParams
+    from plant.codes import LEFT, PHASE_SS
+    from plant.params import PAPER_SSLIP as p
+    ref = reference_for(SLOW_GAIT, p)
+    law = LawParams(p.m, p.g, p.lam1, p.lam2, p.beta0, p.zeta0)
+    for origin, expected_origin in (("footfall", 0.45), ("start", 0.0)):
+        controller = StiffnessController(law, GaitSchedule([ref], []), phase_origin=origin)
+        controller.update(0.0, 0.96, 0.8, 0.0, PHASE_SS, LEFT, [0.0])
+        out = controller.update(0.5, 0.95, 0.8, 0.0, PHASE_SS, LEFT, [0.45])
+        y_ref = ref.evaluate(0.5 - expected_origin)[0]
+        assert out.h1 == pytest.approx(0.95 - y_ref, abs=1e-15)

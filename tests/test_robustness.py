@@ -179,3 +179,13 @@ def test_cli_writes_the_map_and_its_summary(numba_fmus, capsys, tmp_path):
     assert main(["robustness", "--gait", "fast", "--disturbance", "mass", "--n-change", "2",
                  "--change-max", "0.05", "--output", str(tmp_path), "--no-progress"]) == 2
     assert "settings" in capsys.readouterr().err
+
+
+def test_a_walk_with_another_phase_origin_is_another_sweep():
+    walk = Walk.of_gait("slow")
+    moved = walk.with_controller(phase_origin=1)
+    controller = next(c for c in moved.system["components"] if c["name"] == "controller")
+    assert controller["parameters"]["phase_origin"] == 1
+    assert moved.settings() != walk.settings()
+    assert "phase_origin" not in next(c for c in walk.system["components"]
+                                      if c["name"] == "controller")["parameters"]
