@@ -165,6 +165,11 @@ class StiffnessControllerComponent(SampledController):
         if self["n_switches"] == 2:
             check_relative("switch_x1", self["switch_x1"], None,
                            ("switch_x2", self["switch_x2"]), open_high=True)
+        if self["phase_origin"] != 0 and self["n_switches"] != 0:
+            # a blend changes the step length the phase is wrapped by: from the start, the
+            # phase then jumps at every blend footfall (the walk falls in the first blend)
+            raise ParameterError(f"parameter phase_origin = {self['phase_origin']} (the start) "
+                                 f"needs n_switches = 0 (one gait), got {self['n_switches']}")
         self._law()
 
     def build(self):

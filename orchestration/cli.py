@@ -322,7 +322,7 @@ def cmd_robustness(args):
     from .sweep import SweepInterrupted, fmu_bundle
 
     walk = one_gait(args, Walk)
-    if args.phase_origin is not None:
+    if args.phase_origin is not None and PHASE_ORIGINS.index(args.phase_origin) != 0:
         walk = walk.with_controller(phase_origin=PHASE_ORIGINS.index(args.phase_origin))
     check_output_dir("--output", args.output)
     magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)

@@ -4,7 +4,8 @@ future-work point, energy efficiency).
 The robot keeps the paper's knees (ζ0 of the paper's S-SLIP, ζ̃ 0.224) and the controller
 (Sec. III) makes it walk the natural gait of another knee stiffness ζ̃_ref at the same speed
 (the controller's gait1 parameters; the plant starts at that gait's VLO): where ζ̃_ref is the
-robot's own, the gait is passive and u stays near zero; elsewhere the actuators must work.
+robot's own the gait is its natural one (yet the law is not idle: docs/efficiency.md). A case
+that ends off the target gait's VLO height or speed by more than 1 % is ``other_gait``.
 Cost of transport (Tucker's, dimensionless): the positive work the knee actuators put into
 the springs over the last STEPS steps (the KneeActuator's E_act outputs summed per
 communication step, negative work not recovered) over m g times the distance walked in
@@ -19,11 +20,12 @@ from plant.gaits import GaitNotFound
 from plant.params import PAPER_SSLIP
 
 from . import gait_switch as gs
-from .master import run
-from .robustness import GAITS, STEP, Gait, gait_system
+from .master import CosimError, run
+from .robustness import GAITS, STEP, CaseTimeout, Gait, Deadline, gait_system
 from .sweep import Sweep, materialise, run_sweep
 
-STEPS = 5            # steps measured, at the end of the run
+STEPS = 6            # steps measured at the end of the run: whole strides (a gait that
+                     # alternates between two VLO states starts and ends its window alike)
 SETTLE_STEPS = 10    # steps walked before them (the controller has converged)
 KEYS = ("zeta_ref",)
 FIELDS = ("outcome", "cost_of_transport", "positive_work", "net_work", "distance", "speed",
@@ -32,7 +34,9 @@ FIELDS = ("outcome", "cost_of_transport", "positive_work", "net_work", "distance
 
 def cost_of_transport(result, m: float, g: float, steps: int = STEPS) -> dict:
     """Positive knee-actuator work and distance over the last ``steps`` VLO-to-VLO steps of a
-    run of the S-SLIP system; None if it made fewer."""
+    run of the S-SLIP system; None if it made fewer. A row's E_act is the work of the
+    actuator step ending at that row (an event point splits a step in two rows), so the rows
+    after the first VLO up to the last cover the window exactly."""
     vlo = gs.vlo_rows(result)
     if len(vlo) < steps + 1:
         return None
@@ -44,7 +48,8 @@ def cost_of_transport(result, m: float, g: float, steps: int = STEPS) -> dict:
     distance = float(vlo["plant.x"][-1] - vlo["plant.x"][-steps - 1])
     u = np.abs(np.concatenate([d["controller.u_left"][inside], d["controller.u_right"][inside]]))
     return {"cost_of_transport": work / (m * g * distance), "positive_work": work,
-            "net_work": float(np.sum(energy)), "distance": distance, "speed": float(distance / (t1 - t0)), "u_max": float(np.max(u))}
+            "net_work": float(np.sum(energy)), "distance": distance,
+            "speed": float(distance / (t1 - t0)), "u_max": float(np.max(u))}
 
 
 def efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
@@ -58,16 +63,26 @@ def efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
         target = Gait.on(spec, PAPER_SSLIP)
     except GaitNotFound:
         return {"outcome": "no_natural_gait"}
-    system = gait_system(target)
-    system.component("controller").parameters["zeta0"] = PAPER_SSLIP.zeta0   # the robot's
-    result = run(system, fmu_dir, stop_time=(SETTLE_STEPS + STEPS + 0.5) * target.period,
-                 step=STEP)
+    system = gait_system(target)   # (its knees, law and actuator keep the robot's zeta0)
+    try:
+        result = run(system, fmu_dir, stop_time=(SETTLE_STEPS + STEPS + 0.5) * target.period,
+                     step=STEP, progress=Deadline(timeout))
+    except CosimError as error:
+        if isinstance(error.__cause__, CaseTimeout):
+            return {"outcome": "timeout"}
+        raise
     if result.stop_reason != "stop_time":
-        return {"outcome": "fell"}
+        if result.stop_reason == "terminated" and result.failed_instance == "plant":
+            return {"outcome": "fell"}
+        raise RuntimeError(f"the run ended with {result.stop_reason}: "
+                           f"{result.stop_description()}")
     measured = cost_of_transport(result, PAPER_SSLIP.m, PAPER_SSLIP.g)
     if measured is None:
         return {"outcome": "too_few_steps"}
-    return {"outcome": "walked", **measured}
+    vlo = gs.vlo_rows(result)[-STEPS - 1:]
+    on_gait = (np.all(np.abs(vlo["plant.y"] / target.y0 - 1.0) <= gs.TOLERANCE)
+               and np.all(np.abs(vlo["plant.vx"] / target.vx0 - 1.0) <= gs.TOLERANCE))
+    return {"outcome": "walked" if on_gait else "other_gait", **measured}
 
 
 EFFICIENCY = Sweep(efficiency_case, KEYS, FIELDS)

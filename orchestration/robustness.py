@@ -61,7 +61,7 @@ class CaseTimeout(Exception):
     """A case ran past its deadline (raised from the master's progress hook)."""
 
 
-class _Deadline:
+class Deadline:
     """A progress object for orchestration.master.run that stops a run at a deadline."""
 
     def __init__(self, seconds: float):
@@ -259,7 +259,7 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     remaining = timeout - (time.monotonic() - started)
     try:
         result = run(system, fmu_dir, stop_time=stop_time, step=STEP,
-                     progress=_Deadline(remaining))
+                     progress=Deadline(remaining))
     except CosimError as error:
         if isinstance(error.__cause__, CaseTimeout):
             return {"outcome": "timeout", "steps": "", "failure": ""}

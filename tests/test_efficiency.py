@@ -2,6 +2,7 @@
 energy, and the command."""
 import csv
 
+import numpy as np
 import pytest
 
 from controller.references import GaitSpec
@@ -15,22 +16,27 @@ from plant.params import PAPER_SSLIP as P
 
 @pytest.mark.parametrize("zeta_ref", [0.20, 0.24])
 def test_the_actuators_net_work_is_the_plants_energy_change(zeta_ref):
-    """The S-SLIP is conservative apart from the knee actuators: over the measured steps the
-    sum of their E_act outputs is the change of the plant's E_total, and the positive part
-    alone is what the cost of transport counts."""
+    """The S-SLIP is conservative apart from the knee actuators, so the work the cost of
+    transport sums is the plant's change of energy. A row's E_act is the work of the step
+    ending there, while E_total already holds a stiffness jump made at the row: the window's
+    energy change is read one row before each end. Started 10 % too fast, so that the energy
+    changes over the window; checked to 1e-9 (measured: 2e-12 to 6e-12)."""
     base = Gait.of("slow").spec
     target = Gait.on(GaitSpec(base.alpha0, zeta_ref, base.beta0, base.froude, base.y0_guess), P)
     system = gait_system(target)
-    system.component("controller").parameters["zeta0"] = P.zeta0
-    result = run(system, None, stop_time=8.0, step=1e-3, backend="local")
+    system.component("plant").parameters["vx0"] = 1.1 * target.vx0   # off the gait
+    result = run(system, None, stop_time=(STEPS + 1.5) * target.period, step=1e-3,
+                 backend="local")
     measured = cost_of_transport(result, P.m, P.g)
-    vlo = gs.vlo_rows(result)
-    change = vlo["plant.E_total"][-1] - vlo["plant.E_total"][-STEPS - 1]
-    assert measured["net_work"] == pytest.approx(change, abs=1e-3)
-    assert measured["positive_work"] > 100 * abs(measured["net_work"])
+    data, times = result.data, gs.vlo_rows(result)["time"]
+    first, last = (int(np.flatnonzero(data["time"] == t)[-1])
+                   for t in (times[-STEPS - 1], times[-1]))
+    change = data["plant.E_total"][last - 1] - data["plant.E_total"][first - 1]
+    assert abs(change) > 0.01
+    assert measured["net_work"] == pytest.approx(change, rel=1e-9)
+    assert measured["positive_work"] >= measured["net_work"]
     assert measured["cost_of_transport"] == pytest.approx(
         measured["positive_work"] / (P.m * P.g * measured["distance"]))
-    assert measured["speed"] == pytest.approx(Gait.of("slow").vx0, rel=0.01)
 
 
 @pytest.fixture

@@ -189,3 +189,22 @@ def test_a_walk_with_another_phase_origin_is_another_sweep():
     assert moved.settings() != walk.settings()
     assert "phase_origin" not in next(c for c in walk.system["components"]
                                       if c["name"] == "controller")["parameters"]
+
+
+def test_the_phase_from_the_start_is_refused_where_it_is_undefined(tmp_path):
+    """With gait switches (a blend changes the step length the phase wraps by) and in the
+    stability map (whose state is z alone only with the footfall phase)."""
+    from orchestration.stability import ControlledGait
+    from orchestration.system import load_system
+    from plant.params import ParameterError
+    from controller.components import StiffnessControllerComponent as C
+    controller = C()
+    controller.set([C.index["phase_origin"], C.index["n_switches"]], [1, 2], "Integer")
+    with pytest.raises(ParameterError, match="phase_origin"):
+        controller.initialize()
+    path = tmp_path / "slow.json"
+    system = gait_system(Gait.of("slow"))
+    system.component("controller").parameters["phase_origin"] = 1
+    system.to_json(path)
+    with pytest.raises(ValueError, match="phase_origin"):
+        ControlledGait.of_system(load_system(path))
