@@ -51,6 +51,14 @@ class GaitSpec:
 
 SLOW_GAIT = GaitSpec(math.radians(70), 0.224, math.radians(170), 0.259, 0.9654, "slow")
 FAST_GAIT = GaitSpec(math.radians(65), 0.224, math.radians(170), 0.457, 0.9178, "fast")
+PAPER_GAITS = {"slow": SLOW_GAIT, "fast": FAST_GAIT}   # by the names the commands take
+
+
+def paper_gait(name: str) -> GaitSpec:
+    """Sec. IV's gait ``name`` ("slow" or "fast"); ValueError naming the choices."""
+    if name not in PAPER_GAITS:
+        raise ValueError(f"gait must be one of {list(PAPER_GAITS)}, got {name!r}")
+    return PAPER_GAITS[name]
 
 
 # Layout of FourierReference.kernel_data, the reference as one flat float vector for the

@@ -181,6 +181,13 @@ def add_sweep_args(p: argparse.ArgumentParser, timeout: float):
                    help="wall seconds a case may take")
 
 
+def interrupted(stop, csv_path: Path, what: str) -> int:
+    """Ctrl-C during a sweep: what was kept, and the exit status 130."""
+    print(f"interrupted: {len(stop.rows)} finished {what} kept in {csv_path}; run again to "
+          f"finish the others", file=sys.stderr)
+    return 130
+
+
 def scheduler_name(text: str) -> str:
     """argparse type: processes, local or a Dask scheduler address."""
     from .sweep import check_scheduler
@@ -213,9 +220,7 @@ def cmd_gait_map(args):
                              progress=not args.no_progress,
                              settings={"sweep": "gait-map", "froude_max": args.froude_max})
         except SweepInterrupted as stop:
-            print(f"interrupted: {len(stop.rows)} finished points kept in {csv_path}; run "
-                  f"again to finish the others", file=sys.stderr)
-            return 130
+            return interrupted(stop, csv_path, "points")
         points = [gait_map.point_from_row(r) for r in rows if r["outcome"] == "ok"]
         png = args.output / "gait_map.png"
         gait_map.plot(points, png, speed_scale=math.sqrt(G_EARTH * 0.9961946980917455))
@@ -250,11 +255,15 @@ def one_gait(args, kind):
         raise ParameterError(f"--system {args.system}: {error}") from None
 
 
+# the sampled controller's step for a VLO map: several samples in each of the map's phases
+STABILITY_STEP_RANGE = Range(0.0, 0.01, open_low=True)     # s
+
+
 # --- vskwalk stability --------------------------------------------------------------------
 def add_stability_args(p: argparse.ArgumentParser):
-    from .stability import GAITS
-    add_one_gait_args(p, GAITS)
-    p.add_argument("--step", type=number(STEP_RANGE), default=1e-3,
+    from controller.references import PAPER_GAITS
+    add_one_gait_args(p, PAPER_GAITS)
+    p.add_argument("--step", type=number(STABILITY_STEP_RANGE), default=1e-3,
                    help="communication step h of the sampled-data controller (s)")
     p.add_argument("--output", type=Path, default=None,
                    help="folder for stability.json and the convergence figure")
@@ -264,12 +273,16 @@ def add_stability_args(p: argparse.ArgumentParser):
 @command("stability", "Floquet multipliers at VLO (open and closed loop) and the gait "
                       "sensitivity norm of an S-SLIP gait")
 def cmd_stability(args):
-    from .stability import ControlledGait, format_report, stability
+    from .stability import ControlledGait, StabilityError, format_report, stability
 
     walk = one_gait(args, ControlledGait)
     if args.output is not None:
         check_output_dir("--output", args.output)
-    report = stability(walk, args.step)
+    try:
+        report = stability(walk, args.step)
+    except StabilityError as failure:
+        print(f"vskwalk stability: {failure}", file=sys.stderr)
+        return 3
     if args.output is not None:
         from .outputs import write_json
         from .plots import plot_stability_convergence
@@ -287,8 +300,9 @@ CHANGE_MAX_RANGE = Range(0.0, 1.0, open_low=True, open_high=True)
 
 def add_robustness_args(p: argparse.ArgumentParser):
     from controller.gait_controller import PHASE_ORIGINS
-    from .robustness import DISTURBANCES, GAITS
-    add_one_gait_args(p, GAITS)
+    from controller.references import PAPER_GAITS
+    from .robustness import DISTURBANCES
+    add_one_gait_args(p, PAPER_GAITS)
     p.add_argument("--phase-origin", choices=PHASE_ORIGINS, default=None,
                    help="where the reference's phase is measured from: the most recent "
                         "footfall (the controller's default) or the start (forward position)")
@@ -319,7 +333,7 @@ def cmd_robustness(args):
 
     from controller.gait_controller import PHASE_ORIGINS
     from .robustness import Walk, cases, largest_tolerated, plot_maps, robustness_map
-    from .sweep import SweepInterrupted, fmu_bundle
+    from .sweep import SweepInterrupted, fmu_bundle_or_dir
 
     walk = one_gait(args, Walk)
     if args.phase_origin is not None and PHASE_ORIGINS.index(args.phase_origin) != 0:
@@ -330,8 +344,7 @@ def cmd_robustness(args):
     changes = np.linspace(-args.change_max, args.change_max, args.n_change)
     grid = cases(args.disturbance, magnitudes, phases, changes)
     fmu_dir = fmus_for(args.fmu_dir)
-    shared = ({"fmu_dir": str(fmu_dir)} if args.scheduler == "processes"
-              else {"fmus": fmu_bundle(fmu_dir)})
+    shared = fmu_bundle_or_dir(fmu_dir, args.scheduler)
     csv_path = args.output / "robustness.csv"
     with output_lock("--output", args.output):
         try:
@@ -339,9 +352,7 @@ def cmd_robustness(args):
                                   args.workers, args.timeout,
                                   progress=not args.no_progress)
         except SweepInterrupted as stop:
-            print(f"interrupted: {len(stop.rows)} finished cases kept in {csv_path}; run "
-                  f"again to finish the others", file=sys.stderr)
-            return 130
+            return interrupted(stop, csv_path, "cases")
         summary = {"walk": walk.name, "cases": len(rows),
                    "outcomes": {o: sum(r["outcome"] == o for r in rows)
                                 for o in sorted({r["outcome"] for r in rows})},
@@ -361,8 +372,8 @@ def cmd_robustness(args):
 
 # --- vskwalk efficiency -------------------------------------------------------------------
 def add_efficiency_args(p: argparse.ArgumentParser):
-    from .robustness import GAITS
-    p.add_argument("--gait", choices=sorted(GAITS), default="slow",
+    from controller.references import PAPER_GAITS
+    p.add_argument("--gait", choices=sorted(PAPER_GAITS), default="slow",
                    help="the speed (Froude number) and angle of attack of this gait")
     p.add_argument("--zeta", type=number(ZETA_N_RANGE), nargs=2, default=(0.18, 0.30),
                    metavar=("MIN", "MAX"), help="normalised knee stiffness of the reference "
@@ -382,22 +393,19 @@ def cmd_efficiency(args):
     from plant import gait_map
 
     from .efficiency import efficiency_map, plot_efficiency
-    from .sweep import SweepInterrupted, fmu_bundle
+    from .sweep import SweepInterrupted, fmu_bundle_or_dir
 
     zetas = gait_map.grid(*args.zeta, args.n_zeta, "--zeta")
     check_output_dir("--output", args.output)
     fmu_dir = fmus_for(args.fmu_dir)
-    shared = ({"fmu_dir": str(fmu_dir)} if args.scheduler == "processes"
-              else {"fmus": fmu_bundle(fmu_dir)})
+    shared = fmu_bundle_or_dir(fmu_dir, args.scheduler)
     csv_path = args.output / "efficiency.csv"
     with output_lock("--output", args.output):
         try:
             rows = efficiency_map(args.gait, zetas, csv_path, shared, args.scheduler,
                                   args.workers, args.timeout, progress=not args.no_progress)
         except SweepInterrupted as stop:
-            print(f"interrupted: {len(stop.rows)} finished cases kept in {csv_path}; run "
-                  f"again to finish the others", file=sys.stderr)
-            return 130
+            return interrupted(stop, csv_path, "cases")
         png = args.output / "efficiency.png"
         plot_efficiency(rows, png, args.gait)
     if args.json:

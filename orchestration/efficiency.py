@@ -21,8 +21,8 @@ from plant.params import PAPER_SSLIP
 
 from . import gait_switch as gs
 from .master import CosimError, run
-from .robustness import GAITS, STEP, CaseTimeout, Gait, Deadline, gait_system
-from .sweep import Sweep, materialise, run_sweep
+from .robustness import STEP, CaseTimeout, Deadline, Gait, gait_system
+from .sweep import Sweep, fmu_folder, run_sweep
 
 STEPS = 6            # steps measured at the end of the run: whole strides (a gait that
                      # alternates between two VLO states starts and ends its window alike)
@@ -55,7 +55,7 @@ def cost_of_transport(result, m: float, g: float, steps: int = STEPS) -> dict:
 def efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
     """The sweep task: the robot of ``shared["gait"]``'s speed walking the natural gait of
     ζ̃_ref = ``case["zeta_ref"]`` (``shared``: ``fmus`` as bytes or ``fmu_dir``)."""
-    fmu_dir = materialise(shared["fmus"]) if "fmus" in shared else shared["fmu_dir"]
+    fmu_dir = fmu_folder(shared)
     base = Gait.of(shared["gait"]).spec
     spec = GaitSpec(base.alpha0, float(case["zeta_ref"]), base.beta0, base.froude,
                     base.y0_guess, f"{base.name} at zeta {case['zeta_ref']}")
@@ -90,8 +90,7 @@ EFFICIENCY = Sweep(efficiency_case, KEYS, FIELDS)
 
 def efficiency_map(gait: str, zetas, csv_path, shared: dict, scheduler: str = "processes",
                    workers=None, timeout: float = 120.0, progress: bool = False) -> list[dict]:
-    if gait not in GAITS:
-        raise ValueError(f"gait must be one of {list(GAITS)}, got {gait!r}")
+    Gait.of(gait)     # a gait of Sec. IV, or a ValueError naming them
     cases = [{"zeta_ref": float(z)} for z in zetas]
     return run_sweep(EFFICIENCY, cases, csv_path, {**shared, "gait": gait},
                      scheduler=scheduler, workers=workers, timeout=timeout, progress=progress,

@@ -36,15 +36,14 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.references import FAST_GAIT, SLOW_GAIT, GaitSpec
+from controller.references import GaitSpec, paper_gait
 from plant.params import PAPER_SSLIP, SslipParams
 
 from . import gait_switch as gs
 from .master import CosimError, run
-from .sweep import Sweep, materialise, run_sweep
+from .sweep import Sweep, fmu_folder, run_sweep
 from .system import load_system, system_from_dict
 
-GAITS = {"slow": SLOW_GAIT, "fast": FAST_GAIT}
 DISTURBANCES = ("push", "mass", "stiffness")
 KEYS = ("disturbance", "magnitude", "phase")
 FIELDS = ("outcome", "steps", "failure")
@@ -87,9 +86,7 @@ class Gait:
 
     @classmethod
     def of(cls, name: str) -> "Gait":
-        if name not in GAITS:
-            raise ValueError(f"gait must be one of {list(GAITS)}, got {name!r}")
-        return cls.on(GAITS[name], PAPER_SSLIP)
+        return cls.on(paper_gait(name), PAPER_SSLIP)
 
     @classmethod
     def on(cls, spec: GaitSpec, params: SslipParams) -> "Gait":
@@ -129,7 +126,7 @@ class Walk:
 
     @classmethod
     def of_gait(cls, name: str) -> "Walk":
-        """A shipped gait (GAITS) on the gait-switch system."""
+        """A gait of Sec. IV (controller.references.PAPER_GAITS) on the gait-switch system."""
         return cls.of_system(gait_system(Gait.of(name)), f"{name} gait")
 
     @classmethod
@@ -240,17 +237,11 @@ def push_vlo_time(walk: Walk, fmu_dir) -> float:
     return _NOMINAL[key]
 
 
-def _fmu_dir(shared: dict):
-    if "fmus" in shared:
-        return materialise(shared["fmus"])
-    return shared.get("fmu_dir")
-
-
 def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     """The sweep task: one disturbance of ``shared["walk"]`` through the FMUs (``shared``:
     ``fmus`` as bytes, or ``fmu_dir``), labelled by :func:`classify`."""
     started = time.monotonic()
-    fmu_dir = _fmu_dir(shared)
+    fmu_dir = fmu_folder(shared)
     walk = shared["walk"]
     t_vlo = push_vlo_time(walk, fmu_dir)
     system, start = disturbed_system(walk, case["disturbance"], float(case["magnitude"]),

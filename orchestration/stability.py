@@ -41,7 +41,7 @@ from typing import Callable
 import numpy as np
 
 from controller.gait_controller import GaitSchedule, StiffnessController
-from controller.references import FAST_GAIT, SLOW_GAIT, GaitSpec, reference_for
+from controller.references import GaitSpec, paper_gait, reference_for
 from controller.stiffness_law import LawParams
 from plant.gaits import GaitSystem, energy_surface_multipliers, floquet_multipliers
 from plant.params import SslipParams, check_positive
@@ -50,7 +50,6 @@ from plant.sslip_ivp import ivp_step
 from .compiled import PAPER_PARAMS, CompiledController, Start, run_compiled
 from .continuous import run_continuous
 
-GAITS = {"slow": SLOW_GAIT, "fast": FAST_GAIT}
 CONTROLLERS = ("sampled", "continuous")
 DELTA = 1e-6                  # the perturbation of the reported multipliers (in the plateau)
 CONVERGENCE_DELTAS = tuple(10.0 ** e for e in np.arange(-8.0, -1.9, 0.5))
@@ -101,10 +100,8 @@ class ControlledGait:
 
     @classmethod
     def of_gait(cls, name: str) -> "ControlledGait":
-        if name not in GAITS:
-            raise ValueError(f"gait must be one of {list(GAITS)}, got {name!r}")
         p = PAPER_PARAMS
-        return cls(f"{name} gait", GAITS[name], p,
+        return cls(f"{name} gait", paper_gait(name), p,
                    LawParams(p.m, p.g, p.lam1, p.lam2, p.beta0, p.zeta0))
 
     @classmethod

@@ -324,6 +324,22 @@ def fmu_bundle(fmu_dir) -> dict[str, bytes]:
     return {path.name: path.read_bytes() for path in sorted(Path(fmu_dir).glob("*.fmu"))}
 
 
+def fmu_bundle_or_dir(fmu_dir, scheduler: str) -> dict:
+    """How a sweep's task finds the FMUs (its ``shared`` entries): the folder's path on the
+    local process pool, the files as bytes (:func:`fmu_bundle`) for Dask workers, which may
+    run on other machines."""
+    if scheduler == "processes":
+        return {"fmu_dir": str(fmu_dir)}
+    return {"fmus": fmu_bundle(fmu_dir)}
+
+
+def fmu_folder(shared: dict) -> Path:
+    """The FMU folder of a task's ``shared`` (:func:`fmu_bundle_or_dir`)."""
+    if "fmus" in shared:
+        return materialise(shared["fmus"])
+    return Path(shared["fmu_dir"])
+
+
 def materialise(bundle: dict[str, bytes]) -> Path:
     """A folder holding the bundle's FMU files, written once per machine under the cache
     (named by the bundle's digest); the same folder on every later call."""

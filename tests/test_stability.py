@@ -7,7 +7,8 @@ import pytest
 
 from orchestration.cli import main
 from orchestration.robustness import Gait, gait_system
-from orchestration.stability import (DISTURBANCES, GAITS, ClosedLoopMap, ControlledGait,
+from controller.references import PAPER_GAITS as GAITS
+from orchestration.stability import (DISTURBANCES, ClosedLoopMap, ControlledGait,
                                      fixed_point, gait_sensitivity_norm, linearise,
                                      open_loop_multipliers, open_loop_multipliers_ivp,
                                      stability)
