@@ -325,7 +325,8 @@ def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle,
         double_support = phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
         c2 = _of_leg(leading, c_left, c_right) if double_support else math.nan
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
-            x, y, vx, vy, c_stance, c2, double_support, s, state[S_S_FOOTFALL], ref, law)
+            x, y, vx, vy, c_stance, 0.0, c2, 0.0, double_support, s, state[S_S_FOOTFALL],
+            ref, law)   # the biped walks on flat ground
         if stance == LEFT:
             u_left = u1
         else:

@@ -57,7 +57,9 @@ def gait_reference(spec: GaitSpec, params: SslipParams) -> references.FourierRef
 _Z = PAPER_SSLIP.zeta0
 STIFFNESS_INPUTS = [("x", "m", "hip position"), ("y", "m", "hip height"),
                     ("vx", "m/s", "hip forward velocity"), ("vy", "m/s", "hip vertical velocity"),
-                    ("c_left", "m", "left foot position"), ("c_right", "m", "right foot position")]
+                    ("c_left", "m", "left foot position"), ("c_right", "m", "right foot position"),
+                    ("ground_left", "m", "height of the ground under the left foot (0: flat)"),
+                    ("ground_right", "m", "height of the ground under the right foot (0: flat)")]
 STIFFNESS_INTEGER_INPUTS = [
     ("phase", "plant phase: 1 SS, 2 DS, 3 flight, 4 fallen, 5 stopped", 1),
     ("stance_leg", "leg 1 of eqs. (17)-(19): 0 left, 1 right", 0),
@@ -191,11 +193,14 @@ class StiffnessControllerComponent(SampledController):
 
     def controller_inputs(self):
         v = self.values
-        x, y, vx, vy, c_left, c_right, phase, stance, leading = _STIFFNESS_INPUT_VALUES(v)
+        (x, y, vx, vy, c_left, c_right, g_left, g_right, phase, stance,
+         leading) = _STIFFNESS_INPUT_VALUES(v)
         feet = [c_left if stance == LEFT else c_right]
+        grounds = (g_left if stance == LEFT else g_right,
+                   g_left if leading == LEFT else g_right)
         if phase == PHASE_DS:
             feet.append(c_left if leading == LEFT else c_right)
-        return x, y, vx, vy, phase, stance, feet
+        return x, y, vx, vy, phase, stance, feet, grounds
 
     def compute(self, controller, inputs):
         return controller.update(*inputs)
@@ -370,4 +375,5 @@ _STIFFNESS_REAL_SLOTS = consecutive_slots(StiffnessControllerComponent,
 _STIFFNESS_INTEGER_SLOTS = consecutive_slots(StiffnessControllerComponent,
                                              [n for n, *_ in STIFFNESS_INTEGER_OUTPUTS])
 _STIFFNESS_INPUT_VALUES = itemgetter(*(StiffnessControllerComponent.index[n] for n in (
-    "x", "y", "vx", "vy", "c_left", "c_right", "phase", "stance_leg", "leading_leg")))
+    "x", "y", "vx", "vy", "c_left", "c_right", "ground_left", "ground_right", "phase",
+    "stance_leg", "leading_leg")))

@@ -159,10 +159,11 @@ class StiffnessController(PlainState):
         seg, k = self._after_footfall(self.last_footfall + ref.step_length)
         return self.schedule.reference(seg, k).alpha0
 
-    def update(self, x, y, vx, vy, phase, stance_leg, feet) -> ControlOutput:
+    def update(self, x, y, vx, vy, phase, stance_leg, feet, grounds=(0.0, 0.0)) -> ControlOutput:
         """u at this communication point (eqs. 17–19 on the reference of eq. 11). ``feet`` =
-        [c1] (SS) or [c1, c2] (DS), roles of eqs. (17)–(19); ``stance_leg`` is the physical
-        index of leg 1. The numerics are one kernel call
+        [c1] (SS) or [c1, c2] (DS), roles of eqs. (17)–(19), standing on ground heights
+        ``grounds`` = (g1, g2) (g2 unused in SS); ``stance_leg`` is the physical index of leg 1.
+        The numerics are one kernel call
         (:func:`controller.stiffness_law.law_inputs_on_reference`); the footfall count and
         the schedule stay Python."""
         if phase != PHASE_SS and phase != PHASE_DS:
@@ -173,14 +174,16 @@ class StiffnessController(PlainState):
         ev_eps = eps_indicator(phase, x, feet[0], self.law.eps)
         ref = self.schedule.reference(self.segment, self.blend_k)
         s = x - (c_last if self.phase_origin == "footfall" else self.first_footfall)
+        double_support = len(feet) == 2
+        g1, g2 = grounds
         if not self.enabled:
             y_ref, _, _, v_ref, _ = ref.evaluate(s)
-            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - y_ref, vx - v_ref, ev_eps,
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF,
+                                y - (g2 if double_support else g1) - y_ref, vx - v_ref, ev_eps,
                                 ref)
-        double_support = len(feet) == 2
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
-            x, y, vx, vy, feet[0], c_last if double_support else math.nan, double_support,
-            s, math.nan, ref.kernel_data, self.law.kernel_data)
+            x, y, vx, vy, feet[0], g1, c_last if double_support else math.nan, g2,
+            double_support, s, math.nan, ref.kernel_data, self.law.kernel_data)
         return self._output(u1, u2, stance_leg, regime, h1, h2, ev_eps, ref)
 
     def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps, ref=None) -> ControlOutput:

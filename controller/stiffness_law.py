@@ -9,6 +9,13 @@ g_i = (0, w_i/m): note the sign, −∂φ_i/∂q, where (12)–(13) print +B u w
 (a compressed knee, β < β0, pushes the hip away from its foot; more stiffness, more push).
 
 Errors (16): h1 = y − y*(s), h2 = ẋ − ẋ*(s), with s the reference phase (ds/dx = 1).
+
+Terrain (beyond the paper's flat ground): leg i's foot stands at (c_i, g_i); its geometry
+uses the hip's height above its own ground, y − g_i, and the height error is measured above
+the ground of the foot the phase counts from (the last footfall: leg 1 in SS, leg 2 in DS),
+h1 = y − g_last − y*(s), so that the reference's height and its phase refer to one foot (both
+restart at a footfall). The ground is constant while a foot stands on it, so the Lie
+derivatives below are those of flat ground.
     L_f h1 = ẏ − y*' ẋ,   L_f² h1 = a0_y − y*'' ẋ² − y*' a0_x,   L_gi L_f h1 = (w_iy − y*' w_ix)/m
     L_f h2 = a0_x − ẋ*' ẋ,                                       L_gi h2 = w_ix / m
 where a0 is the drift acceleration (ζ0 in both loaded legs). h2 has relative degree one, so
@@ -111,7 +118,8 @@ class LawParams:
 @njit(cache=True)
 def unit_force(x, y, c, law):
     """w = −∂φ/∂q of the leg whose foot is at c (eqs. 3, 4, 14): hip force per unit knee
-    stiffness; ``law`` a LawParams' ``kernel_data``."""
+    stiffness, y the hip's height above that foot's ground; ``law`` a LawParams'
+    ``kernel_data``."""
     dx = x - c
     L2 = dx * dx + y * y
     cb = (law[LAW_LAM_SQUARES] - L2) / law[LAW_TWO_LAM_PRODUCT]
@@ -132,16 +140,16 @@ class LawOutput:
 
 
 @njit(cache=True)
-def lie_terms(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law):
+def lie_terms(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law):
     """(h1, L_f h1, L_f² h1, L_g1 L_f h1, L_g2 L_f h1, h2, L_f h2, L_g1 h2, L_g2 h2), eqs. (16),
-    (20), module doc: leg 1 at c1; leg 2 at c2 loaded in double support only (its terms 0
-    otherwise); reference values (y*, y*', y*'', ẋ*, ẋ*') at the phase."""
+    (20), module doc: leg 1's foot at (c1, g1); leg 2's at (c2, g2), loaded in double support
+    only (its terms 0 otherwise); reference values (y*, y*', y*'', ẋ*, ẋ*') at the phase."""
     m = law[LAW_M]
-    w1x, w1y = unit_force(x, y, c1, law)
-    w2x, w2y = unit_force(x, y, c2, law) if double_support else (0.0, 0.0)
+    w1x, w1y = unit_force(x, y - g1, c1, law)
+    w2x, w2y = unit_force(x, y - g2, c2, law) if double_support else (0.0, 0.0)
     a0x = law[LAW_ZETA0] * (w1x + w2x) / m
     a0y = law[LAW_ZETA0] * (w1y + w2y) / m - law[LAW_G]
-    h1 = y - ys
+    h1 = y - (g2 if double_support else g1) - ys
     lf_h1 = vy - dys * vx
     lf2_h1 = a0y - ddys * vx * vx - dys * a0x
     h2 = vx - vs
@@ -167,13 +175,13 @@ def damped_solve_2x2(a11, a12, a21, a22, r1, r2, mu):
 
 
 @njit(cache=True)
-def law_inputs(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law):
+def law_inputs(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law):
     """(u1, u2, regime, h1, h2): u per leg role, eqs. (17)–(19), on reference values at the
-    phase: SS (leg 1 at c1) within ε of c1 the height law (17), outside it the velocity law
-    (18); DS (leg 2 at c2 too) both, (19)–(20); damped inverses, then u clipped to
+    phase: SS (leg 1 at (c1, g1)) within ε of c1 the height law (17), outside it the velocity
+    law (18); DS (leg 2 at (c2, g2) too) both, (19)–(20); damped inverses, then u clipped to
     [ζ_min − ζ0, ζ_max − ζ0]."""
     h1, lf_h1, lf2_h1, lg1_lf_h1, lg2_lf_h1, h2, lf_h2, lg1_h2, lg2_h2 = lie_terms(
-        x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law)
+        x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law)
     r1 = -lf2_h1 - law[LAW_KD] * lf_h1 - law[LAW_KP] * h1
     r2 = -lf_h2 - law[LAW_KV] * h2
     mu = law[LAW_MU]
@@ -191,17 +199,20 @@ def law_inputs(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law
 
 
 @njit(cache=True)
-def law_inputs_on_reference(x, y, vx, vy, c1, c2, double_support, s, s_footfall, ref, law):
+def law_inputs_on_reference(x, y, vx, vy, c1, g1, c2, g2, double_support, s, s_footfall,
+                            ref, law):
     """:func:`law_inputs` on the reference ``ref`` (a FourierReference's ``kernel_data``) at
     phase s, the last footfall at phase ``s_footfall`` (eq. 11, ``fourier_values``): one
     sample of the law, in one kernel call."""
     ys, dys, ddys, vs, dvs = fourier_values(s, s_footfall, ref)
-    return law_inputs(x, y, vx, vy, c1, c2, double_support, ys, dys, ddys, vs, dvs, law)
+    return law_inputs(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs,
+                      law)
 
 
-def stiffness_control(state, feet, ref_values, p: LawParams) -> LawOutput:
-    """u for the loaded legs, eqs. (17)–(19); ``feet`` = [c1] in SS, [c1, c2] in DS."""
+def stiffness_control(state, feet, ref_values, p: LawParams, grounds=(0.0, 0.0)) -> LawOutput:
+    """u for the loaded legs, eqs. (17)–(19); ``feet`` = [c1] in SS, [c1, c2] in DS, standing
+    on ground heights ``grounds`` (g1, g2)."""
     double_support = len(feet) == 2
     c2 = feet[1] if double_support else math.nan
-    return LawOutput(*law_inputs(*state, feet[0], c2, double_support, *ref_values,
-                                 p.kernel_data))
+    return LawOutput(*law_inputs(*state, feet[0], grounds[0], c2, grounds[1], double_support,
+                                 *ref_values, p.kernel_data))

@@ -296,6 +296,7 @@ def cmd_stability(args):
 # --- vskwalk robustness -------------------------------------------------------------------
 PUSH_MAX_RANGE = Range(0.0, open_low=True)     # N s
 CHANGE_MAX_RANGE = Range(0.0, 1.0, open_low=True, open_high=True)
+STEP_MAX_RANGE = Range(0.0, 1.0, open_low=True)   # m, a ground step (the leg is ~1 m long)
 
 
 def add_robustness_args(p: argparse.ArgumentParser):
@@ -307,7 +308,8 @@ def add_robustness_args(p: argparse.ArgumentParser):
                    help="where the reference's phase is measured from: the most recent "
                         "footfall (the controller's default) or the start (forward position)")
     p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=list(DISTURBANCES),
-                   help="push (impulse x phase), mass and/or stiffness (relative changes)")
+                   help="push (impulse x phase), mass and/or stiffness (relative changes), "
+                        "step (of the ground before the next foothold)")
     p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
                    help="largest push impulse (N s); the grid spans -max..max")
     p.add_argument("--n-magnitude", type=whole(COUNT), default=20,
@@ -318,6 +320,10 @@ def add_robustness_args(p: argparse.ArgumentParser):
                    help="largest relative change of mass and stiffness, in (0, 1)")
     p.add_argument("--n-change", type=whole(COUNT), default=20,
                    help="changes of mass and stiffness in the grid")
+    p.add_argument("--step-max", type=number(STEP_MAX_RANGE), default=0.1,
+                   help="largest ground step (m); the grid spans -max (down)..max (up)")
+    p.add_argument("--n-step", type=whole(COUNT), default=20,
+                   help="ground steps in the grid")
     add_sweep_args(p, timeout=60.0)
     p.add_argument("--output", type=Path, default=Path("out/robustness"))
     p.add_argument("--fmu-dir", type=Path, default=None,
@@ -327,7 +333,7 @@ def add_robustness_args(p: argparse.ArgumentParser):
 
 
 @command("robustness", "recovery maps of an S-SLIP gait: pushes, mass and knee-stiffness "
-                       "changes, through the master and the FMUs")
+                       "changes, ground steps, through the master and the FMUs")
 def cmd_robustness(args):
     import numpy as np
 
@@ -342,7 +348,8 @@ def cmd_robustness(args):
     magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)
     phases = np.arange(args.n_phase) / args.n_phase
     changes = np.linspace(-args.change_max, args.change_max, args.n_change)
-    grid = cases(args.disturbance, magnitudes, phases, changes)
+    steps = np.linspace(-args.step_max, args.step_max, args.n_step)
+    grid = cases(args.disturbance, magnitudes, phases, changes, steps)
     fmu_dir = fmus_for(args.fmu_dir)
     shared = fmu_bundle_or_dir(fmu_dir, args.scheduler)
     csv_path = args.output / "robustness.csv"

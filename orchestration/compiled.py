@@ -171,6 +171,7 @@ class Start:
     vx0: float
     vy0: float
     alpha0: float      # angle of attack of the first touch-down (rad)
+    ground: float = 0.0  # height of the ground the first touch-down lands on (m; stance foot at 0)
 
 
 # --- controller: reference (eq. 11) and law (eqs. 16-20) ---------------------------------
@@ -253,10 +254,11 @@ def _unit_force(x, y, c, law):
 
 
 @njit(cache=True)
-def _stiffness_law(x, y, vx, vy, double_support, c1, c2, ref, law):
-    """(u1, u2, regime, h1, h2), u per role (leg 1 stance/trailing, leg 2 leading).
+def _stiffness_law(x, y, vx, vy, double_support, c1, g1, c2, g2, ref, law):
+    """(u1, u2, regime, h1, h2), u per role (leg 1 stance/trailing, leg 2 leading), the foot
+    of leg i at (c_i, g_i), g_i its ground's height.
 
-    Errors (16) h1 = y − y*, h2 = ẋ − ẋ*; with the drift a0 (ζ0 in the loaded legs) and the
+    Errors (16) h1 = y − g_last − y*, h2 = ẋ − ẋ*, g_last the ground of the last footfall; with the drift a0 (ζ0 in the loaded legs) and the
     unit forces w_i: L_f h1 = ẏ − y*'ẋ, L_f² h1 = a0_y − y*''ẋ² − y*'a0_x,
     L_gi L_f h1 = (w_iy − y*'w_ix)/m, L_f h2 = a0_x − ẋ*'ẋ, L_gi h2 = w_ix/m. SS: height law
     (17) within ε of the stance foot, velocity law (18) outside; DS: both, (19)–(20). The
@@ -265,11 +267,11 @@ def _stiffness_law(x, y, vx, vy, double_support, c1, c2, ref, law):
     """
     ys, dys, ddys, vs, dvs = ref
     m = law[L_M]
-    w1x, w1y = _unit_force(x, y, c1, law)
-    w2x, w2y = _unit_force(x, y, c2, law) if double_support else (0.0, 0.0)
+    w1x, w1y = _unit_force(x, y - g1, c1, law)
+    w2x, w2y = _unit_force(x, y - g2, c2, law) if double_support else (0.0, 0.0)
     a0x = law[L_ZETA0] * (w1x + w2x) / m
     a0y = law[L_ZETA0] * (w1y + w2y) / m - law[L_G]
-    h1 = y - ys
+    h1 = y - (g2 if double_support else g1) - ys
     h2 = vx - vs
     r1 = -(a0y - ddys * vx * vx - dys * a0x) - law[L_KD] * (vy - dys * vx) - law[L_KP] * h1
     r2 = -(a0x - dvs * vx) - law[L_KV] * h2
@@ -314,7 +316,8 @@ def _sample_controller(hs, cs, law, schedule, row):
     a, b, w = _reference_mix(segment, blend_k, schedule)
     ref = _evaluate_reference(x - c_last, a, b, w, schedule)
     u1, u2, regime, h1, h2 = _stiffness_law(x, hs[kernel.H_Y], hs[kernel.H_VX],
-                                            hs[kernel.H_VY], double_support, c1, c2, ref, law)
+                                            hs[kernel.H_VY], double_support, c1,
+                                            hs[kernel.H_G1], c2, hs[kernel.H_G2], ref, law)
     stance = int(hs[kernel.H_STANCE])
     u_left, u_right = (u1, u2) if stance == 0 else (u2, u1)
     next_segment, next_k = _after_footfall(c_last + _mix(schedule.step_length, a, b, w),
@@ -338,15 +341,17 @@ def _watch_values(hs, P, eps, n_watch, out):
     phase; ev_eps = |x − c1| − ε in SS, +1 in DS (the switch between (17) and (18))."""
     x, y, c1 = hs[kernel.H_X], hs[kernel.H_Y], hs[kernel.H_C1]
     L0 = P[kernel.P_L0]
-    dy = y - L0 * math.sin(hs[kernel.H_ALPHA])
+    dy = y - hs[kernel.H_GROUND] - L0 * math.sin(hs[kernel.H_ALPHA])
     single_support = hs[kernel.H_PHASE] == kernel.PHASE_SS
     if single_support:
         out[0] = dy
         c_lifted = hs[kernel.H_C_LIFTED]
-        out[1] = 1.0 if math.isnan(c_lifted) else max(math.hypot(x - c_lifted, y) - L0, 0.0)
+        out[1] = 1.0 if math.isnan(c_lifted) else max(
+            math.hypot(x - c_lifted, y - hs[kernel.H_G_LIFTED]) - L0, 0.0)
     else:
         out[0] = min(dy, 0.0)
-        out[1] = kernel.leg_geometry(x, y, c1, P[kernel.P_LAM1], P[kernel.P_LAM2])[0] - L0
+        out[1] = kernel.leg_geometry(x, y - hs[kernel.H_G1], c1, P[kernel.P_LAM1],
+                                     P[kernel.P_LAM2])[0] - L0
     out[2] = x - c1
     out[3] = hs[kernel.H_PHASE]
     if n_watch > W_EV_EPS:
@@ -605,6 +610,8 @@ def _initial_state(params: SslipParams, start: Start, zeta) -> np.ndarray:
                          f"{params.L0:.6g} m, got y0 = {start.y0:.6g} m")
     hs[kernel.H_PHASE] = kernel.PHASE_SS
     hs[kernel.H_C2] = hs[kernel.H_C_LIFTED] = math.nan
+    hs[kernel.H_G2] = hs[kernel.H_G_LIFTED] = math.nan
+    hs[kernel.H_GROUND] = check_finite("ground", start.ground)
     hs[kernel.H_ALPHA] = hs[kernel.H_ALPHA_NEXT] = check_alpha0(start.alpha0)
     hs[kernel.H_ZETA_L] = check_positive("zeta_left", zeta[0])
     hs[kernel.H_ZETA_R] = check_positive("zeta_right", zeta[1])

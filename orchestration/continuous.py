@@ -96,6 +96,10 @@ class _Loop:
     def feet(self) -> list[float]:
         return [c for _, c in self.sim.loaded_feet()]
 
+    def grounds(self) -> tuple[float, float]:
+        """Ground heights under the feet of leg 1 and leg 2 (NaN in SS)."""
+        return self.sim.ground(0), self.sim.ground(1)
+
     def set_state(self, t, s):
         self.sim.hs[k.H_T] = t
         self.sim.hs[k.H_X:k.H_VY + 1] = s
@@ -106,7 +110,7 @@ class _Loop:
         if self.controller is not None and self.sim.running:
             sim = self.sim
             self.controller.update(sim.x, sim.y, sim.vx, sim.vy, sim.phase, sim.stance_leg,
-                                   self.feet())
+                                   self.feet(), self.grounds())
         self._ref = self.controller.reference() if self.active and self.sim.running else None
 
     def choose_ss_mode(self):
@@ -120,7 +124,7 @@ class _Loop:
     def law_output(self, x, y, vx, vy, feet) -> LawOutput:
         law = self.law_of[self.ss_mode] if len(feet) == 1 else self.controller.law
         ref_values = self._ref.evaluate(x - feet[-1])
-        return stiffness_control((x, y, vx, vy), feet, ref_values, law)
+        return stiffness_control((x, y, vx, vy), feet, ref_values, law, self.grounds())
 
     def role_zetas(self, x, y, vx, vy, feet):
         """(ζ of leg 1, ζ of leg 2) applied at this state."""
@@ -140,14 +144,15 @@ class _Loop:
     def rhs_factory(self):
         P, m, g = self.P, self.p.m, self.p.g
         feet = self.feet()
+        g1, g2 = self.grounds()
         leg_force = k.leg_force
 
         def rhs(_t, s):
             x, y, vx, vy = s.tolist()
             z1, z2 = self.role_zetas(x, y, vx, vy, feet)
-            fx, fy = leg_force(x, y, feet[0], z1, P)
+            fx, fy = leg_force(x, y - g1, feet[0], z1, P)
             if len(feet) == 2:
-                fx2, fy2 = leg_force(x, y, feet[1], z2, P)
+                fx2, fy2 = leg_force(x, y - g2, feet[1], z2, P)
                 fx += fx2
                 fy += fy2
             return np.array((vx, vy, fx / m, fy / m - g))
@@ -160,6 +165,7 @@ class _Loop:
         lam1, lam2, L0, bfall = P[k.P_LAM1], P[k.P_LAM2], P[k.P_L0], P[k.P_BETA_FALL]
         feet = self.feet()
         c1 = feet[0]
+        g1, g2 = self.grounds()
         geo = k.leg_geometry
         evs = []
         if self.phase == PHASE_SS:
@@ -170,9 +176,9 @@ class _Loop:
             # VLO once per stance, armed only from strictly behind the foot (as the plant)
             if sim.hs[k.H_VLO_SEEN] == 0.0 and sim.x - c1 < 0.0:
                 evs.append((lambda t, s: s[0] - c1, 1, k.EV_VLO, None))
-            evs.append((lambda t, s: geo(s[0], s[1], c1, lam1, lam2)[0] - L0, 1,
+            evs.append((lambda t, s: geo(s[0], s[1] - g1, c1, lam1, lam2)[0] - L0, 1,
                         k.EV_FLIGHT, None))
-            evs.append((lambda t, s: geo(s[0], s[1], c1, lam1, lam2)[1] - bfall, -1,
+            evs.append((lambda t, s: geo(s[0], s[1] - g1, c1, lam1, lam2)[1] - bfall, -1,
                         k.EV_FALL, None))
             evs.append((lambda t, s: s[2], -1, k.EV_BACKWARDS, None))
             if self.active:
@@ -186,13 +192,13 @@ class _Loop:
                     evs.append((lambda t, s: s[0] - c1 - eps, -1, _EPS_EVENT, HEIGHT))
         else:
             c2 = feet[1]
-            evs.append((lambda t, s: geo(s[0], s[1], c1, lam1, lam2)[0] - L0, 1,
+            evs.append((lambda t, s: geo(s[0], s[1] - g1, c1, lam1, lam2)[0] - L0, 1,
                         k.EV_LIFTOFF, None))
-            evs.append((lambda t, s: geo(s[0], s[1], c2, lam1, lam2)[0] - L0, 1,
+            evs.append((lambda t, s: geo(s[0], s[1] - g2, c2, lam1, lam2)[0] - L0, 1,
                         k.EV_LEADING_LEAVES, None))
-            evs.append((lambda t, s: geo(s[0], s[1], c1, lam1, lam2)[1] - bfall, -1,
+            evs.append((lambda t, s: geo(s[0], s[1] - g1, c1, lam1, lam2)[1] - bfall, -1,
                         k.EV_FALL, None))
-            evs.append((lambda t, s: geo(s[0], s[1], c2, lam1, lam2)[1] - bfall, -1,
+            evs.append((lambda t, s: geo(s[0], s[1] - g2, c2, lam1, lam2)[1] - bfall, -1,
                         k.EV_FALL, None))
             evs.append((lambda t, s: s[2], -1, k.EV_BACKWARDS, None))
         fns = []
@@ -223,7 +229,8 @@ class _Loop:
             else:
                 ref_values = ctrl.reference().evaluate(x - feet[-1])
                 u_roles, regime = (0.0, 0.0), REGIME_OFF
-                h1, h2 = y - ref_values[0], vx - ref_values[3]
+                h1 = y - self.grounds()[len(feet) - 1] - ref_values[0]
+                h2 = vx - ref_values[3]
             u = [0.0, 0.0]
             u[sim.stance_leg], u[1 - sim.stance_leg] = u_roles
             z0 = ctrl.law.zeta0
@@ -245,10 +252,11 @@ def run_continuous(params: SslipParams, y0: float, vx0: float, vy0: float, alpha
                    controller: Optional[StiffnessController], stop_time: float,
                    rtol: float = 1e-10, atol: float = 1e-12, output_step: float = 1e-3,
                    zeta_bounds: tuple[float, float] | None = None, x0: float = 0.0,
-                   stance_leg: int = LEFT, max_pieces: int = 100000) -> CosimResult:
+                   stance_leg: int = LEFT, max_pieces: int = 100000,
+                   ground: float = 0.0) -> CosimResult:
     """The controlled S-SLIP in continuous time from single support at (x0, y0, vx0, vy0)
-    with the stance foot under the hip; ``controller=None`` (or ``enabled=False``) is the
-    passive plant with ζ = ζ0.
+    with the stance foot under the hip (on ground at 0; the first touch-down lands on
+    ``ground``); ``controller=None`` (or ``enabled=False``) is the passive plant with ζ = ζ0.
 
     ``controller`` is deep-copied (the caller's object is not advanced). ``zeta_bounds``
     clip ζ0 + u like the ideal actuator, default (law.lower, law.upper). Columns named as
@@ -259,6 +267,7 @@ def run_continuous(params: SslipParams, y0: float, vx0: float, vy0: float, alpha
     output_step = check_positive("output_step", output_step)
     sim = SslipSimulator(params, y0, vx0, vy0, alpha0, x0=x0, stance_leg=stance_leg,
                          rtol=rtol, atol=atol)
+    sim.set_ground(ground)
     controller = copy.deepcopy(controller)
     if zeta_bounds is None:
         zeta_bounds = (controller.law.lower, controller.law.upper) if controller else (0.0, math.inf)

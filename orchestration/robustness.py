@@ -11,9 +11,16 @@ Disturbances (the CSV's ``disturbance, magnitude, phase``):
 * ``mass``: the plant's hip mass m (1 + magnitude) while the controller keeps the nominal m
   (a payload the law does not know of);
 * ``stiffness``: the knees' base stiffness ζ0 (1 + magnitude) (the controller's zeta0, which
-  the actuator realises; the reference stays the nominal gait's).
+  the actuator realises; the reference stays the nominal gait's);
+* ``step``: a step of the ground, ``magnitude`` m (up positive), before the next foothold
+  after the gait's PUSH_STEP-th VLO: every later foothold is that much higher (the SslipPlant
+  parameters ground_step_time and ground_step_height). The controller measures the hip's
+  height above its feet (their ground heights are plant outputs), as a robot does through its
+  legs; it is not told of the step before the foot lands on it.
 
-The parameter changes act from the start; their phase is NaN. Each case is labelled from the
+The parameter changes act from the start; they and the step have phase NaN (the massless
+legs of the S-SLIP meet the ground only where they land, so where the edge lies between the
+feet does not matter). VLO heights are measured above the stance foot. Each case is labelled from the
 VLO states after the disturbance (gait_switch's TOLERANCE and targets): ``recovered`` when VLO
 height and speed are within 1 % of the gait's for RECOVERY_STEPS consecutive steps within
 HORIZON_STEPS steps (``steps``: the step at which those begin), ``fell`` when the run ends
@@ -44,7 +51,7 @@ from .master import CosimError, run
 from .sweep import Sweep, fmu_folder, run_sweep
 from .system import load_system, system_from_dict
 
-DISTURBANCES = ("push", "mass", "stiffness")
+DISTURBANCES = ("push", "mass", "stiffness", "step")
 KEYS = ("disturbance", "magnitude", "phase")
 FIELDS = ("outcome", "steps", "failure")
 OUTCOMES = ("recovered", "other_gait", "fell", "timeout")
@@ -197,6 +204,10 @@ def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: floa
         system.component("plant").parameters.update({"push_time": start,
                                                      "push_impulse": float(magnitude)})
         return system, start
+    if disturbance == "step":
+        system.component("plant").parameters.update({"ground_step_time": push_vlo_time,
+                                                     "ground_step_height": float(magnitude)})
+        return system, push_vlo_time
     if not magnitude > -1.0:
         raise ValueError(f"{disturbance} change must be > -1 (a factor 1 + magnitude > 0), "
                          f"got {magnitude!r}")
@@ -261,26 +272,35 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
                            f"{result.stop_description()}")
     vlo = gs.vlo_rows(result)
     vlo = vlo[vlo["time"] > start + VLO_CLEARANCE]
-    outcome, steps = classify(vlo["plant.y"], vlo["plant.vx"], walk.target_y,
+    outcome, steps = classify(height_above_stance_foot(vlo), vlo["plant.vx"], walk.target_y,
                               walk.target_vx, fell)
     # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
     failure = result.stop_description().rsplit(": ", 1)[-1] if fell else ""
     return {"outcome": outcome, "steps": steps, "failure": failure}
 
 
+def height_above_stance_foot(rows) -> np.ndarray:
+    """plant.y minus the ground height under the stance foot, per recorded row."""
+    ground = np.where(rows["plant.stance_leg"] == 0, rows["plant.ground_left"],
+                      rows["plant.ground_right"])
+    return rows["plant.y"] - ground
+
+
 ROBUSTNESS = Sweep(robustness_case, KEYS, FIELDS)
 
 
-def cases(disturbances, push_magnitudes, phases, changes) -> list[dict]:
-    """The grid: every push magnitude at every phase, every change of mass and stiffness."""
+def cases(disturbances, push_magnitudes, phases, changes, steps=()) -> list[dict]:
+    """The grid: every push magnitude at every phase, every change of mass and stiffness,
+    every ground step height (m)."""
     out = []
     for disturbance in disturbances:
         if disturbance == "push":
             out += [{"disturbance": "push", "magnitude": float(m), "phase": float(p)}
                     for m in push_magnitudes for p in phases]
         else:
+            values = steps if disturbance == "step" else changes
             out += [{"disturbance": disturbance, "magnitude": float(c), "phase": math.nan}
-                    for c in changes]
+                    for c in values]
     return out
 
 
@@ -361,15 +381,19 @@ def plot_maps(rows: list[dict], folder: Path, name: str) -> list[Path]:
                           vmax=3.5, shading="flat")
             ax.set_yticks([])
             ax.set_ylabel(kind)
-            ax.set_xlabel(f"change of {'hip mass' if kind == 'mass' else 'knee stiffness ζ0'}"
-                          f" (%)")
-        axes[0, 0].set_title(f"{name}: recovery from a parameter change")
+            ax.set_xlabel(AXIS_LABELS[kind])
+        axes[0, 0].set_title(f"{name}: recovery from a parameter change or a ground step")
         _legend(axes[0, 0], plt, colours)
         fig.tight_layout()
         written.append(folder / "robustness_parameters.png")
         save_figure(fig, written[-1])
         plt.close(fig)
     return written
+
+
+# x axes of the one-dimensional maps (their magnitudes × 100: % or cm)
+AXIS_LABELS = {"mass": "change of hip mass (%)", "stiffness": "change of knee stiffness ζ0 (%)",
+               "step": "ground step before the next foothold (cm, up +)"}
 
 
 def _edges(centres) -> np.ndarray:

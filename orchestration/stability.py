@@ -25,12 +25,14 @@ The section is VLO, the hip above the stance foot (x = c1); its state is z = (y,
   plateau for small δ and wander by O(h) once δ moves events by a sizeable part of h:
   :func:`convergence` scans δ.
 * Gait sensitivity norm: the 2-norm of the responses of the gait indicators (step time
-  and step length, SI) over all steps after a unit disturbance at VLO, from the linearised
-  map: g_k = C Jᵏ B, GSN = (Σ_k |g_k|²)^½, with C = ∂(T, L_step)/∂z. Disturbances: a push
-  (ẋ + 1 m/s at VLO, B = e_ẋ) and a drop of the ground under the robot at VLO (stance foot
-  with it, the hip not yet: the hip 1 m higher above its foot, B = e_y). A terrain step at the
-  next foothold (Hobbelen & Wisse's floor-height disturbance) needs feet at different heights,
-  which the S-SLIP kernel does not model yet.
+  and step length, SI) over all steps after a unit disturbance, from the linearised map,
+  GSN = (Σ_k |g_k|²)^½ with C = ∂(T, L_step)/∂z. Disturbances: a push (ẋ + 1 m/s at VLO,
+  B = e_ẋ; g_k = C Jᵏ B); a drop of the ground under the robot at VLO (stance foot with it,
+  the hip not yet: the hip 1 m higher above its foot, B = e_y); and Hobbelen & Wisse's
+  floor-height disturbance, a terrain step d before the next foothold (the ground under every
+  later foothold d higher; ``plant.sslip_kernel.set_ground``): the map becomes P(z, d), with
+  the VLO state measured above the new stance foot, and g_0 = ∂(T, L_step)/∂d of the step
+  onto it, g_k = C Jᵏ⁻¹ ∂P/∂d after.
 """
 from __future__ import annotations
 
@@ -156,16 +158,19 @@ class ClosedLoopMap:
         v = math.sqrt(self.params.g * self.params.L0)
         return np.array([self.params.L0, v, v])
 
-    def __call__(self, z) -> VloStep:
+    def __call__(self, z, ground: float = 0.0) -> VloStep:
+        """One step from VLO state z onto a foothold ``ground`` higher than the stance
+        foot; the state returned is measured above that foothold."""
         y, vx, vy = (float(v) for v in z)
         if self.controller == "sampled":
-            result = run_compiled(self.params, Start(y, vx, vy, self.spec.alpha0),
+            result = run_compiled(self.params, Start(y, vx, vy, self.spec.alpha0, ground),
                                   self.horizon, self.step, controller=self._compiled,
                                   event_tol=SECTION_TOL)
         else:
             result = run_continuous(self.params, y, vx, vy, self.spec.alpha0, self._plain,
-                                    self.horizon, output_step=self.horizon)
-        return _next_vlo(result)
+                                    self.horizon, output_step=self.horizon, ground=ground)
+        step = _next_vlo(result)
+        return VloStep(step.z - np.array([ground, 0.0, 0.0]), step.period, step.step_length)
 
 
 @dataclass(frozen=True)
@@ -219,15 +224,32 @@ def gait_sensitivity_norm(lin: Linearisation, disturbance: np.ndarray,
                           steps: int = GSN_STEPS) -> float:
     """(Σ_k |C Jᵏ B|²)^½ for the disturbance B (a state change at VLO per unit)."""
     dz = np.asarray(disturbance, float)
-    total = 0.0
-    for _ in range(steps):
+    return _norm_of_responses(lin.indicators @ dz, lin, lin.jacobian @ dz, steps)
+
+
+def _norm_of_responses(first, lin: Linearisation, dz, steps: int) -> float:
+    """(|first|² + Σ_k≥0 |C Jᵏ dz|²)^½: the disturbed step's indicators, then the steps
+    after it from the state change dz it leaves at the next VLO."""
+    total = float(np.sum(np.asarray(first) ** 2))
+    for _ in range(steps - 1):
         total += float(np.sum((lin.indicators @ dz) ** 2))
         dz = lin.jacobian @ dz
     return math.sqrt(total)
 
 
+def terrain_sensitivity_norm(step_map: "ClosedLoopMap", lin: Linearisation,
+                             delta: float = DELTA, steps: int = GSN_STEPS) -> float:
+    """The GSN of a terrain step (per metre) at the gait ``lin`` linearises: central
+    differences of P(z, d) in d (perturbation δ·L0) for ∂z'/∂d and ∂(T, L_step)/∂d."""
+    d = delta * step_map.params.L0
+    up, down = step_map(lin.z, d), step_map(lin.z, -d)
+    first = np.array([up.period - down.period, up.step_length - down.step_length]) / (2 * d)
+    return _norm_of_responses(first, lin, (up.z - down.z) / (2 * d), steps)
+
+
 DISTURBANCES = {"push": np.array([0.0, 1.0, 0.0]),      # ẋ + 1 m/s at VLO
                 "ground_drop": np.array([1.0, 0.0, 0.0])}   # hip 1 m higher above its foot
+TERRAIN = "terrain_step"      # the GSN of a step of the ground before the next foothold
 
 
 # --- open loop ---------------------------------------------------------------------------------
@@ -295,6 +317,7 @@ def stability(walk: ControlledGait, step: float = 1e-3, with_convergence: bool =
         report[f"{key}_multipliers"] = pairs(lin.multipliers)
         report[f"{key}_moduli"] = [abs(m) for m in lin.multipliers]
         norms = {name: gait_sensitivity_norm(lin, b) for name, b in DISTURBANCES.items()}
+        norms[TERRAIN] = terrain_sensitivity_norm(step_map, lin)
         if controller == "sampled":
             report["gait_sensitivity_norm"] = norms
             if with_convergence:
@@ -318,4 +341,5 @@ def format_report(report: dict) -> str:
         f"   |.| {moduli}",
         f"  closed loop, continuous-time: {show(report['continuous_multipliers'])}",
         f"  gait sensitivity norm: push {gsn['push']:.4f} (s, m per m/s), "
-        f"ground drop {gsn['ground_drop']:.4f} (s, m per m)"])
+        f"terrain step {gsn[TERRAIN]:.4f}, ground drop {gsn['ground_drop']:.4f} "
+        f"(s, m per m)"])

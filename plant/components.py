@@ -27,8 +27,7 @@ from .codes import LEGS, PHASE_FALLEN
 from .ideal_actuator import (IDEAL_ACTUATOR_RANGES, IdealActuatorParams, IdealKneeActuator,
                              clip_stiffness)
 from .params import (ALPHA0_RANGE, PAPER_SSLIP, SLOW_GAIT_START, SSLIP_RANGES, VLO_START_RANGES,
-                     PUSH_RANGES,
-                     SslipParams)
+                     GROUND_STEP_RANGE, PUSH_RANGES, SslipParams)
 from .sslip import SOLVER_RANGES as SSLIP_SOLVER_RANGES
 from .sslip import STANCE_LEG_RANGE, SslipSimulator
 from .sslip_kernel import OUTPUT_NAMES
@@ -60,6 +59,10 @@ SSLIP_REAL_OUTPUTS = [
     ("ev_touchdown", "m", "event indicator y - y_td (watch falling)"),
     ("ev_liftoff", "m", "event indicator trailing leg length - L0 (watch rising)"),
     ("ev_vlo", "m", "event indicator x - c_stance (watch rising)"),
+    ("ground_left", "m", "height of the ground under the left foot (where it last stood, in "
+                         "swing); 0 on flat ground"),
+    ("ground_right", "m", "height of the ground under the right foot (where it last stood, "
+                          "in swing); 0 on flat ground"),
 ]
 SSLIP_INTEGER_OUTPUTS = [
     ("phase", "1 single support, 2 double support, 3 flight, 4 fallen, 5 stopped/backwards"),
@@ -121,6 +124,12 @@ class SslipPlantComponent(Component):
              "hip's speed jumps by push_impulse / m at push_time (at the start if push_time is "
              "the start time; never if before it); 0: no push", 0.0,
              valid=PUSH_RANGES["push_impulse"]),
+        real("ground_step_time", PARAMETER, "s", "time from which the ground ahead is "
+             "ground_step_height higher, >= 0", 0.0, valid=PUSH_RANGES["push_time"]),
+        real("ground_step_height", PARAMETER, "m", "height of the ground under every "
+             "touch-down after ground_step_time (a step up > 0 or down < 0 before the next "
+             "foothold; the feet on the ground stay); 0: flat ground", 0.0,
+             valid=GROUND_STEP_RANGE),
         *(real(f"zeta_{leg}", INPUT, "N.m/rad",
                f"actual {leg} knee stiffness zeta0 + u, > 0 (Sec. III)", _S.zeta0)
           for leg in LEGS),
@@ -150,8 +159,9 @@ class SslipPlantComponent(Component):
                                   rtol=self["rtol"], atol=self["atol"])
         self.sim.set_alpha0_next(self["alpha0_next"])
         self["event_time"] = math.nan
-        if self["push_impulse"] != 0.0 and self["push_time"] == self.time:
-            self.sim.push(self["push_impulse"])     # a push at the start
+        for at, disturb in self._disturbances():
+            if at == self.time:
+                disturb()                            # a disturbance at the start
 
     def compute_outputs(self):
         _SSLIP_OUTPUTS.publish(self.values, self.sim.output_array())
@@ -170,18 +180,29 @@ class SslipPlantComponent(Component):
             return self._stopped()
         v = self.values
         sim.set_inputs(v[_SSLIP_ZETA_L], v[_SSLIP_ZETA_R], v[_SSLIP_ALPHA0_NEXT])
-        push_time = v[_SSLIP_PUSH_TIME]
-        if v[_SSLIP_PUSH_IMPULSE] != 0.0 and sim.t < push_time <= t + h:
-            # the step over the push time, by the simulator's own clock (part of its state,
-            # so a rollback repeats the push and grid round-off cannot apply it twice)
-            events = sim.advance(push_time)
-            if sim.running:
-                sim.push(v[_SSLIP_PUSH_IMPULSE])
-                events += sim.advance(t + h)
-        else:
-            events = sim.advance(t + h)
+        events = []
+        if v[_SSLIP_PUSH_IMPULSE] != 0.0 or v[_SSLIP_GROUND_STEP_HEIGHT] != 0.0:
+            # steps over a disturbance's time, by the simulator's own clock (part of its
+            # state, so a rollback repeats it and grid round-off cannot apply it twice)
+            for at, disturb in self._disturbances():
+                if sim.t < at <= t + h and sim.running:
+                    events += sim.advance(at)
+                    if sim.running:
+                        disturb()
+        if sim.running:
+            events += sim.advance(t + h)
         v[_SSLIP_EVENT_TIME] = events[-1].time if events else math.nan
         return True if sim.running else self._stopped()
+
+    def _disturbances(self) -> list:
+        """(time, action) of the push and the ground step that are set, in time order."""
+        out = []
+        if self["push_impulse"] != 0.0:
+            out.append((self["push_time"], lambda: self.sim.push(self["push_impulse"])))
+        if self["ground_step_height"] != 0.0:
+            out.append((self["ground_step_time"],
+                        lambda: self.sim.set_ground(self["ground_step_height"])))
+        return sorted(out, key=lambda item: item[0])
 
     def _stopped(self) -> bool:
         self.stop_message = f"S-SLIP motion ended at t = {self.sim.t:.9f} s: {self.sim.outcome}"
@@ -239,9 +260,9 @@ class OutputMap:
 
 _SSLIP_OUTPUTS = OutputMap(SslipPlantComponent, OUTPUT_NAMES)
 _SSLIP_FEEDTHROUGH = OutputMap(SslipPlantComponent, OUTPUT_NAMES, feedthrough_only=True)
-(_SSLIP_ZETA_L, _SSLIP_ZETA_R, _SSLIP_ALPHA0_NEXT, _SSLIP_EVENT_TIME, _SSLIP_PUSH_TIME,
- _SSLIP_PUSH_IMPULSE) = (SslipPlantComponent.index[name] for name in (
-     *_ZETA_INPUTS, "alpha0_next", "event_time", "push_time", "push_impulse"))
+(_SSLIP_ZETA_L, _SSLIP_ZETA_R, _SSLIP_ALPHA0_NEXT, _SSLIP_EVENT_TIME, _SSLIP_PUSH_IMPULSE,
+ _SSLIP_GROUND_STEP_HEIGHT) = (SslipPlantComponent.index[name] for name in (
+     *_ZETA_INPUTS, "alpha0_next", "event_time", "push_impulse", "ground_step_height"))
 
 
 # --- knee actuators (Sec. III ideal, Sec. V vsaUT-II) -----------------------------------------

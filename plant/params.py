@@ -123,6 +123,7 @@ def check_alpha0(alpha0: float) -> float:
 VLO_START_RANGES = {"x0": FINITE, "y0": POSITIVE, "vx0": FINITE, "vy0": FINITE}
 # a horizontal push on the hip (a disturbance of the robustness maps): when and how hard
 PUSH_RANGES = {"push_time": Range(0.0), "push_impulse": FINITE}
+GROUND_STEP_RANGE = FINITE    # m: the ground ahead after a step up (> 0) or down (< 0)
 
 
 @dataclass(frozen=True)

@@ -70,8 +70,8 @@ class SslipSimulator:
         hs[k.H_PHASE] = k.PHASE_SS
         hs[k.H_STANCE] = stance_leg
         hs[k.H_C1] = hs[k.H_X] if c_stance is None else check_finite("c_stance", c_stance)
-        hs[k.H_C2] = math.nan
-        hs[k.H_C_LIFTED] = math.nan
+        hs[k.H_C2] = hs[k.H_G2] = math.nan
+        hs[k.H_C_LIFTED] = hs[k.H_G_LIFTED] = math.nan
         hs[k.H_ALPHA] = hs[k.H_ALPHA_NEXT] = alpha0
         hs[k.H_STEP] = 1e-3
         self.hs = hs
@@ -117,6 +117,12 @@ class SslipSimulator:
         self.hs[k.H_VX] += check_finite("impulse", impulse) / self.params.m
         if self.running and not self.hs[k.H_VX] > 0.0:
             k.fail(self.hs, k.EV_BACKWARDS)
+
+    def set_ground(self, height: float):
+        """The ground ahead is at ``height`` (m) from now on: every later touch-down lands on
+        it, the feet on the ground stay where they are (a step up or down before the next
+        foothold; ``plant.sslip_kernel.set_ground``)."""
+        k.set_ground(self.hs, self.P, check_finite("height", height))
 
     # --- running ------------------------------------------------------------------------
     def advance(self, t_end: float, stop_after_vlo: bool = False,
@@ -202,8 +208,8 @@ class SslipSimulator:
 
     @property
     def y_td(self) -> float:
-        """Touch-down height L0 sin α0 of the latched angle of attack."""
-        return self.params.L0 * math.sin(self.alpha0)
+        """Touch-down height: the ground ahead + L0 sin α0 of the latched angle of attack."""
+        return self.ground_ahead + self.params.L0 * math.sin(self.alpha0)
 
     @property
     def liftoffs(self) -> int:
@@ -226,25 +232,37 @@ class SslipSimulator:
     def physical_leg(self, role: int) -> int:
         return self.stance_leg if role == 0 else 1 - self.stance_leg
 
-    def leg_length(self, role: int) -> float:
+    def ground(self, role: int) -> float:
+        """Height of the ground under the foot of leg ``role`` (0: leg 1, 1: leg 2 in DS)."""
+        return float(self.hs[k.H_G1] if role == 0 else self.hs[k.H_G2])
+
+    @property
+    def ground_ahead(self) -> float:
+        """Height of the ground the next touch-down lands on."""
+        return float(self.hs[k.H_GROUND])
+
+    def _geometry(self, role: int):
         c = self.hs[k.H_C1] if role == 0 else self.hs[k.H_C2]
-        return k.leg_geometry(self.x, self.y, c, self.params.lam1, self.params.lam2)[0]
+        dy = self.y - self.ground(role)
+        return c, dy, k.leg_geometry(self.x, dy, c, self.params.lam1, self.params.lam2)
+
+    def leg_length(self, role: int) -> float:
+        return self._geometry(role)[2][0]
 
     def knee_angles(self) -> tuple[float, float]:
         """(β_left, β_right), eq. (4); a swing leg sits at its rest angle β0 (Sec. II-A)."""
         betas = [self.params.beta0, self.params.beta0]
-        for role, c in self.loaded_feet():
-            betas[self.physical_leg(role)] = k.leg_geometry(
-                self.x, self.y, c, self.params.lam1, self.params.lam2)[1]
+        for role, _ in self.loaded_feet():
+            betas[self.physical_leg(role)] = self._geometry(role)[2][1]
         return betas[0], betas[1]
 
     def knee_rates(self) -> tuple[float, float]:
         """(β̇_left, β̇_right) = ∂β/∂q · q̇ (eqs. 3–4); zero for a swing leg."""
         rates = [0.0, 0.0]
         lam = self.params.lam1 * self.params.lam2
-        for role, c in self.loaded_feet():
-            _, _, sb = k.leg_geometry(self.x, self.y, c, self.params.lam1, self.params.lam2)
-            rates[self.physical_leg(role)] = ((self.x - c) * self.vx + self.y * self.vy) / (lam * max(sb, 1e-12))
+        for role, _ in self.loaded_feet():
+            c, dy, (_, _, sb) = self._geometry(role)
+            rates[self.physical_leg(role)] = ((self.x - c) * self.vx + dy * self.vy) / (lam * max(sb, 1e-12))
         return rates[0], rates[1]
 
     def knee_stiffness(self) -> tuple[float, float]:

@@ -19,11 +19,12 @@ _H = 1e-30  # complex step
 
 
 def potential(params: SslipParams, q, feet, zetas):
-    """V = m g y + Σ ½ ζ_i (β0 − β_i)² over the legs in contact (Sec. II-B); q may be complex."""
+    """V = m g y + Σ ½ ζ_i (β0 − β_i)² over the legs in contact (Sec. II-B), their feet at
+    ``feet`` = [(c_i, ground height h_i)]; q may be complex."""
     x, y = q
     v = params.m * params.g * y
-    for c, zeta in zip(feet, zetas):
-        L2 = (x - c) ** 2 + y ** 2                                           # eq. (3)
+    for (c, h), zeta in zip(feet, zetas):
+        L2 = (x - c) ** 2 + (y - h) ** 2                                     # eq. (3)
         beta = cmath.acos((params.lam1 ** 2 + params.lam2 ** 2 - L2)
                           / (2 * params.lam1 * params.lam2))                  # eq. (4)
         v = v + 0.5 * zeta * (params.beta0 - beta) ** 2
@@ -50,32 +51,37 @@ def _event(fn, direction):
     return fn
 
 
-def _leg_length(s, c):
-    return math.hypot(s[0] - c, s[1])
+def _leg_length(s, foot):
+    return math.hypot(s[0] - foot[0], s[1] - foot[1])
 
 
 def ivp_step(params: SslipParams, alpha0: float, y0: float, vx0: float, vy0: float,
-             rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853"):
-    """One VLO→VLO step (SS, touch-down, DS, lift-off, SS, VLO) with solve_ivp.
+             rtol: float = 1e-10, atol: float = 1e-12, method: str = "DOP853",
+             ground: float = 0.0):
+    """One VLO→VLO step (SS, touch-down, DS, lift-off, SS, VLO) with solve_ivp, the stance
+    foot at (0, 0) and the next foothold on ground at height ``ground`` (a step up or down).
 
-    Returns dict(t_touchdown, t_liftoff, period, step_length, y, vx, vy) or raises RuntimeError.
+    Returns dict(t_touchdown, t_liftoff, period, step_length, y, vx, vy) or raises RuntimeError
+    (y in the frame of the start: the hip's height above the next foothold is y − ground).
     """
     L0, m, zeta = params.L0, params.m, params.zeta0
-    y_td = L0 * math.sin(alpha0)
+    y_td = ground + L0 * math.sin(alpha0)
+    first = (0.0, 0.0)
     s = np.array([0.0, y0, m * vx0, m * vy0])
     opts = dict(rtol=rtol, atol=atol, method=method)
-    ss1 = solve_ivp(hamiltonian_rhs(params, [0.0], [zeta]), (0, 20), s,
+    ss1 = solve_ivp(hamiltonian_rhs(params, [first], [zeta]), (0, 20), s,
                     events=_event(lambda t, s: s[1] - y_td, -1), **opts)
     if ss1.status != 1:
         raise RuntimeError("solve_ivp: no touch-down")
     t_td, s = ss1.t_events[0][0], ss1.y_events[0][0]
-    c2 = s[0] + L0 * math.cos(alpha0)
-    ds = solve_ivp(hamiltonian_rhs(params, [0.0, c2], [zeta, zeta]), (t_td, t_td + 20), s,
-                   events=_event(lambda t, s: _leg_length(s, 0.0) - L0, 1), **opts)
+    second = (s[0] + L0 * math.cos(alpha0), ground)
+    c2 = second[0]
+    ds = solve_ivp(hamiltonian_rhs(params, [first, second], [zeta, zeta]), (t_td, t_td + 20),
+                   s, events=_event(lambda t, s: _leg_length(s, first) - L0, 1), **opts)
     if ds.status != 1:
         raise RuntimeError("solve_ivp: no lift-off")
     t_lo, s = ds.t_events[0][0], ds.y_events[0][0]
-    ss2 = solve_ivp(hamiltonian_rhs(params, [c2], [zeta]), (t_lo, t_lo + 20), s,
+    ss2 = solve_ivp(hamiltonian_rhs(params, [second], [zeta]), (t_lo, t_lo + 20), s,
                     events=_event(lambda t, s: s[0] - c2, 1), **opts)
     if ss2.status != 1:
         raise RuntimeError("solve_ivp: no VLO")

@@ -10,7 +10,12 @@ over an accepted step of size h, the step is recomputed from its start with a tr
 τ ∈ (0, h], and τ is found by the Illinois method on g(RK-step(τ)). The state returned is the
 right end of the final bracket (the event has happened), bracket width ≤ ``T_TOL``.
 
-Hybrid state ``hs`` (one float64 array, so a copy of it is a complete snapshot):
+Hybrid state ``hs``: one float64 array (layout H_*), so a copy of it is a complete snapshot.
+
+Terrain (beyond the paper, whose ground is flat at 0): each loaded foot stands on its own
+ground height (H_G1, H_G2), and the leg geometry (3)–(4) uses the hip's height above it. The
+ground ahead (H_GROUND) is where the next touch-down lands, at y_td = ground + L0 sin α0;
+:func:`set_ground` changes it: a step up or down before the next foothold.
 """
 import math
 
@@ -33,7 +38,10 @@ H_LIFTOFFS = 14      # number of lift-offs since the start
 H_OUTCOME = 15       # EV_* code of the failure that ended the motion, 0 while walking
 H_C_LIFTED = 16      # foot position of the leg that lifted off last (NaN before any)
 H_VLO_SEEN = 17      # 1 once VLO has been passed in the current single support
-HS_SIZE = 18
+H_G1, H_G2 = 18, 19  # ground height under the foot of leg 1, of leg 2 (DS only)
+H_G_LIFTED = 20      # ground height under the foot that lifted off last
+H_GROUND = 21        # ground height ahead: where the next touch-down lands
+HS_SIZE = 22
 
 # --- layout of the parameter array P (SslipParams.kernel_array) --------------------------
 P_M, P_G, P_LAM1, P_LAM2, P_BETA0, P_L0, P_BETA_FALL, P_RTOL, P_ATOL = range(9)
@@ -98,11 +106,12 @@ def leg_force(x, y, c, zeta, P):
 
 
 @njit(cache=True)
-def rhs(phase, s, P, c1, c2, z1, z2, out):
-    """Hamiltonian vector field (5) in velocity form: q̇ = v, m v̇ = −∂V/∂q."""
-    fx, fy = leg_force(s[0], s[1], c1, z1, P)
+def rhs(phase, s, P, c1, g1, c2, g2, z1, z2, out):
+    """Hamiltonian vector field (5) in velocity form: q̇ = v, m v̇ = −∂V/∂q; the foot of
+    leg i at (c_i, g_i) (g_i the height of the ground it stands on)."""
+    fx, fy = leg_force(s[0], s[1] - g1, c1, z1, P)
     if phase == PHASE_DS:
-        fx2, fy2 = leg_force(s[0], s[1], c2, z2, P)
+        fx2, fy2 = leg_force(s[0], s[1] - g2, c2, z2, P)
         fx += fx2
         fy += fy2
     out[0] = s[2]
@@ -112,10 +121,10 @@ def rhs(phase, s, P, c1, c2, z1, z2, out):
 
 
 @njit(cache=True)
-def event_values(phase, s, P, c1, c2, y_td, out):
+def event_values(phase, s, P, c1, g1, c2, g2, y_td, out):
     """Event functions of the current phase; codes and directions in SS_*/DS_*."""
     x, y = s[0], s[1]
-    L1, b1, _ = leg_geometry(x, y, c1, P[P_LAM1], P[P_LAM2])
+    L1, b1, _ = leg_geometry(x, y - g1, c1, P[P_LAM1], P[P_LAM2])
     if phase == PHASE_SS:
         out[0] = y - y_td
         out[1] = x - c1
@@ -124,7 +133,7 @@ def event_values(phase, s, P, c1, c2, y_td, out):
         out[4] = s[2]
         out[5] = s[3]
     else:
-        L2, b2, _ = leg_geometry(x, y, c2, P[P_LAM1], P[P_LAM2])
+        L2, b2, _ = leg_geometry(x, y - g2, c2, P[P_LAM1], P[P_LAM2])
         out[0] = L1 - P[P_L0]
         out[1] = L2 - P[P_L0]
         out[2] = min(b1, b2) - P[P_BETA_FALL]
@@ -134,7 +143,7 @@ def event_values(phase, s, P, c1, c2, y_td, out):
 
 
 @njit(cache=True)
-def dop853_step(phase, s, f, h, P, c1, c2, z1, z2, K, s_new, tmp):
+def dop853_step(phase, s, f, h, P, c1, g1, c2, g2, z1, z2, K, s_new, tmp):
     """One DOP853 step of size h from (s, f); fills s_new and K[12] = f(s_new).
 
     Returns scipy's DOP853 error norm (accept when < 1).
@@ -148,13 +157,13 @@ def dop853_step(phase, s, f, h, P, c1, c2, z1, z2, K, s_new, tmp):
             for j in range(st):
                 acc += DOP_A[st, j] * K[j, i]
             tmp[i] = s[i] + h * acc
-        rhs(phase, tmp, P, c1, c2, z1, z2, K[st])
+        rhs(phase, tmp, P, c1, g1, c2, g2, z1, z2, K[st])
     for i in range(n):
         acc = 0.0
         for j in range(N_STAGES):
             acc += DOP_B[j] * K[j, i]
         s_new[i] = s[i] + h * acc
-    rhs(phase, s_new, P, c1, c2, z1, z2, K[N_STAGES])
+    rhs(phase, s_new, P, c1, g1, c2, g2, z1, z2, K[N_STAGES])
     e5 = 0.0
     e3 = 0.0
     for i in range(n):
@@ -185,14 +194,15 @@ def _crossed(g0, g1, direction):
 
 
 @njit(cache=True)
-def _event_at(tau, k, phase, s, f, P, c1, c2, z1, z2, y_td, K, s_trial, tmp, g):
-    dop853_step(phase, s, f, tau, P, c1, c2, z1, z2, K, s_trial, tmp)
-    event_values(phase, s_trial, P, c1, c2, y_td, g)
+def _event_at(tau, k, phase, s, f, P, feet, z1, z2, y_td, K, s_trial, tmp, g):
+    c1, g1, c2, g2 = feet
+    dop853_step(phase, s, f, tau, P, c1, g1, c2, g2, z1, z2, K, s_trial, tmp)
+    event_values(phase, s_trial, P, c1, g1, c2, g2, y_td, g)
     return g[k]
 
 
 @njit(cache=True)
-def locate_event(k, direction, h, ga, gb, phase, s, f, P, c1, c2, z1, z2, y_td,
+def locate_event(k, direction, h, ga, gb, phase, s, f, P, feet, z1, z2, y_td,
                  K, s_trial, tmp, g):
     """Illinois iteration for the step size τ at which event k crosses zero.
 
@@ -209,7 +219,7 @@ def locate_event(k, direction, h, ga, gb, phase, s, f, P, c1, c2, z1, z2, y_td,
         c = b - gb * width / (gb - ga) if gb != ga else 0.5 * (a + b)
         if not (a + 0.001 * width < c < b - 0.001 * width):
             c = 0.5 * (a + b)
-        gc = _event_at(c, k, phase, s, f, P, c1, c2, z1, z2, y_td, K, s_trial, tmp, g)
+        gc = _event_at(c, k, phase, s, f, P, feet, z1, z2, y_td, K, s_trial, tmp, g)
         if _passed(gc, direction):
             b, gb = c, gc
             if side == -1:
@@ -239,9 +249,10 @@ def integrate_phase(hs, P, t_end):
     (EV_NONE if t_end was reached). The event's transition is not applied here.
     """
     phase = int(hs[H_PHASE])
-    c1, c2 = hs[H_C1], hs[H_C2]
+    c1, c2, g1, g2 = hs[H_C1], hs[H_C2], hs[H_G1], hs[H_G2]
+    feet = (c1, g1, c2, g2)
     z1, z2 = role_stiffness(hs)
-    y_td = P[P_L0] * math.sin(hs[H_ALPHA])
+    y_td = touchdown_height(hs, P)
     dirs = SS_DIRS if phase == PHASE_SS else DS_DIRS
     codes = SS_CODES if phase == PHASE_SS else DS_CODES
     s = hs[H_X:H_VY + 1].copy()
@@ -250,11 +261,11 @@ def integrate_phase(hs, P, t_end):
     s_trial = np.empty(4)
     tmp = np.empty(4)
     K = np.empty((N_STAGES + 1, 4))
-    g0 = np.empty(N_EVENTS)
-    g1 = np.empty(N_EVENTS)
+    ev0 = np.empty(N_EVENTS)
+    ev1 = np.empty(N_EVENTS)
     gt = np.empty(N_EVENTS)
-    rhs(phase, s, P, c1, c2, z1, z2, f)
-    event_values(phase, s, P, c1, c2, y_td, g0)
+    rhs(phase, s, P, c1, g1, c2, g2, z1, z2, f)
+    event_values(phase, s, P, c1, g1, c2, g2, y_td, ev0)
     t = hs[H_T]
     h = hs[H_STEP]
     code = EV_NONE
@@ -264,21 +275,21 @@ def integrate_phase(hs, P, t_end):
         if h_try < 1e-14 * max(1.0, abs(t)) and h_try < remaining:
             code = EV_STEP_SIZE
             break
-        err = dop853_step(phase, s, f, h_try, P, c1, c2, z1, z2, K, s_new, tmp)
+        err = dop853_step(phase, s, f, h_try, P, c1, g1, c2, g2, z1, z2, K, s_new, tmp)
         if not err < 1.0:
             h = h_try * max(MIN_FACTOR, SAFETY * err ** (-1.0 / 8.0))
             continue
-        event_values(phase, s_new, P, c1, c2, y_td, g1)
+        event_values(phase, s_new, P, c1, g1, c2, g2, y_td, ev1)
         tau_min = 2.0 * h_try
         for k in range(N_EVENTS):
-            if _crossed(g0[k], g1[k], dirs[k]):
-                tau = locate_event(k, dirs[k], h_try, g0[k], g1[k], phase, s, f, P, c1, c2,
+            if _crossed(ev0[k], ev1[k], dirs[k]):
+                tau = locate_event(k, dirs[k], h_try, ev0[k], ev1[k], phase, s, f, P, feet,
                                    z1, z2, y_td, K, s_trial, tmp, gt)
                 if tau < tau_min:
                     tau_min = tau
                     code = codes[k]
         if code != EV_NONE:
-            dop853_step(phase, s, f, tau_min, P, c1, c2, z1, z2, K, s_new, tmp)
+            dop853_step(phase, s, f, tau_min, P, c1, g1, c2, g2, z1, z2, K, s_new, tmp)
             t = t + tau_min
             for i in range(4):
                 s[i] = s_new[i]
@@ -288,7 +299,7 @@ def integrate_phase(hs, P, t_end):
             s[i] = s_new[i]
             f[i] = K[N_STAGES, i]
         for i in range(N_EVENTS):
-            g0[i] = g1[i]
+            ev0[i] = ev1[i]
         factor = MAX_FACTOR if err == 0.0 else min(MAX_FACTOR, SAFETY * err ** (-1.0 / 8.0))
         if h_try == h:
             h = h_try * factor
@@ -307,19 +318,44 @@ def fail(hs, code):
 
 
 @njit(cache=True)
+def touchdown_height(hs, P):
+    """y_td: the ground ahead plus L0 sin α0 (Sec. II-A; the paper's ground is at 0)."""
+    return hs[H_GROUND] + P[P_L0] * math.sin(hs[H_ALPHA])
+
+
+@njit(cache=True)
 def below_touchdown_height(hs, P):
-    return hs[H_Y] <= P[P_L0] * math.sin(hs[H_ALPHA])
+    return hs[H_Y] <= touchdown_height(hs, P)
 
 
 @njit(cache=True)
 def touch_down(hs, P):
-    """SS → DS. The leading foot lands at rest length: c2 = x + √(L0² − y²), which is the
-    paper's x + L0 cos α0 when y = y_td. It differs only for a hip that never rose to y_td
-    after a change of α0 and touches down at the top of its arc, below y_td."""
+    """SS → DS. The leading foot lands at rest length on the ground ahead (height g):
+    c2 = x + √(L0² − (y − g)²), which is the paper's x + L0 cos α0 when y = y_td. It differs
+    only for a hip that never rose to y_td after a change of α0 (or of the ground) and
+    touches down at the top of its arc, below y_td. A hip at or below the ground ahead (a
+    step up higher than the hip) cannot land on it: a fall."""
+    dy = hs[H_Y] - hs[H_GROUND]
+    if not dy > 0.0:
+        fail(hs, EV_FALL)
+        return
     hs[H_PHASE] = PHASE_DS
-    hs[H_C2] = hs[H_X] + math.sqrt(max(P[P_L0] ** 2 - hs[H_Y] ** 2, 0.0))
-    if (hs[H_X] - hs[H_C2]) * hs[H_VX] + hs[H_Y] * hs[H_VY] > 0.0:
+    hs[H_C2] = hs[H_X] + math.sqrt(max(P[P_L0] ** 2 - dy ** 2, 0.0))
+    hs[H_G2] = hs[H_GROUND]
+    if (hs[H_X] - hs[H_C2]) * hs[H_VX] + dy * hs[H_VY] > 0.0:
         fail(hs, EV_LEADING_LEAVES)
+
+
+@njit(cache=True)
+def set_ground(hs, P, height):
+    """The ground ahead is at ``height`` from now on: every later touch-down lands on it
+    (a step up or down between the feet on the ground and the next foothold). A hip left
+    at or below the new touch-down height while descending in single support touches down
+    at once, as after a lift-off (rising, it does at the top of its arc: EV_APEX)."""
+    hs[H_GROUND] = height
+    if (int(hs[H_PHASE]) == PHASE_SS and below_touchdown_height(hs, P)
+            and hs[H_VY] <= 0.0):
+        touch_down(hs, P)
 
 
 @njit(cache=True)
@@ -335,8 +371,11 @@ def apply_transition(hs, P, code):
     elif code == EV_LIFTOFF:
         hs[H_PHASE] = PHASE_SS
         hs[H_C_LIFTED] = hs[H_C1]
+        hs[H_G_LIFTED] = hs[H_G1]
         hs[H_C1] = hs[H_C2]
+        hs[H_G1] = hs[H_G2]
         hs[H_C2] = math.nan
+        hs[H_G2] = math.nan
         hs[H_STANCE] = 1.0 - hs[H_STANCE]
         hs[H_ALPHA] = hs[H_ALPHA_NEXT]
         hs[H_LIFTOFFS] += 1.0
@@ -396,7 +435,7 @@ OUTPUT_NAMES = ("x", "y", "vx", "vy", "c_left", "c_right", "contact_left", "cont
                 "beta_left", "beta_right", "dbeta_left", "dbeta_right", "L_left", "L_right",
                 "phase", "stance_leg", "leading_leg", "outcome", "steps", "alpha0", "y_td",
                 "E_kin", "E_grav", "E_spring", "E_total", "ev_touchdown", "ev_liftoff",
-                "ev_vlo")
+                "ev_vlo", "ground_left", "ground_right")
 N_OUTPUTS = len(OUTPUT_NAMES)
 
 
@@ -406,8 +445,8 @@ def outputs(hs, P, out):
 
     The massless swing leg "disappears" (Sec. II-A): its knee reads β0, its length L0, its
     rate 0 and its foot the place where it last left the ground (the stance foot before any
-    lift-off). Energies as Sec. II-B: K = ½ m |v|², m g y, Σ ½ ζ_i (β0 − β_i)². Event
-    indicators (continuous at their own events, so a master can locate them by regula
+    lift-off); ``ground_*`` the height of the ground that foot stands or stood on.
+    Energies as Sec. II-B: K = ½ m |v|², m g y, Σ ½ ζ_i (β0 − β_i)². Event indicators (continuous at their own events, so a master can locate them by regula
     falsi; +1 once the motion has failed):
 
         ev_touchdown = y − y_td in SS, min(y − y_td, 0) in DS        (watch falling)
@@ -424,19 +463,23 @@ def outputs(hs, P, out):
     betas = np.full(2, beta0)
     rates = np.zeros(2)
     lengths = np.full(2, L0)
+    grounds = np.full(2, np.nan)
     if running:
         for role in range(2 if phase == PHASE_DS else 1):
             c = hs[H_C1] if role == 0 else hs[H_C2]
+            ground = hs[H_G1] if role == 0 else hs[H_G2]
+            dy = y - ground
             leg = stance if role == 0 else 1 - stance
-            length, beta, sb = leg_geometry(x, y, c, lam1, lam2)
-            feet[leg], betas[leg], lengths[leg] = c, beta, length
-            rates[leg] = ((x - c) * vx + y * vy) / (lam1 * lam2 * max(sb, 1e-12))
+            length, beta, sb = leg_geometry(x, dy, c, lam1, lam2)
+            feet[leg], betas[leg], lengths[leg], grounds[leg] = c, beta, length, ground
+            rates[leg] = ((x - c) * vx + dy * vy) / (lam1 * lam2 * max(sb, 1e-12))
     lifted = hs[H_C_LIFTED]
     for leg in range(2):
         out[6 + leg] = 0.0 if math.isnan(feet[leg]) else 1.0
         if math.isnan(feet[leg]):
             feet[leg] = hs[H_C1] if math.isnan(lifted) else lifted
-    y_td = L0 * math.sin(hs[H_ALPHA])
+            grounds[leg] = hs[H_G1] if math.isnan(lifted) else hs[H_G_LIFTED]
+    y_td = touchdown_height(hs, P)
     e_kin = 0.5 * P[P_M] * (vx * vx + vy * vy)
     e_grav = P[P_M] * P[P_G] * y
     e_spring = (0.5 * hs[H_ZETA_L] * (beta0 - betas[0]) ** 2
@@ -450,6 +493,7 @@ def outputs(hs, P, out):
     out[17], out[18], out[19], out[20] = hs[H_OUTCOME], hs[H_LIFTOFFS], hs[H_ALPHA], y_td
     out[21], out[22], out[23] = e_kin, e_grav, e_spring
     out[24] = e_kin + e_grav + e_spring
+    out[28], out[29] = grounds[0], grounds[1]
     if not running:
         out[25] = out[26] = out[27] = 1.0
         return
@@ -457,8 +501,9 @@ def outputs(hs, P, out):
     c1 = hs[H_C1]
     if phase == PHASE_DS:
         out[25] = min(dy, 0.0)
-        out[26] = leg_geometry(x, y, c1, lam1, lam2)[0] - L0
+        out[26] = leg_geometry(x, y - hs[H_G1], c1, lam1, lam2)[0] - L0
     else:
         out[25] = dy
-        out[26] = 1.0 if math.isnan(lifted) else max(math.hypot(x - lifted, y) - L0, 0.0)
+        out[26] = 1.0 if math.isnan(lifted) else max(
+            math.hypot(x - lifted, y - hs[H_G_LIFTED]) - L0, 0.0)
     out[27] = x - c1

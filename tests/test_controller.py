@@ -89,40 +89,47 @@ def test_blend_is_linear_in_coefficients_with_its_endpoints(refs):
             assert np.allclose(b.evaluate(s), expect, rtol=1e-12, atol=1e-12)
 
 
-def field(state, feet, zetas, p):
+def field(state, feet, zetas, p, grounds=(0.0, 0.0)):
     """The plant's own vector field (plant.sslip_kernel.rhs), in (x, y, ẋ, ẏ)."""
     P = p.kernel_array(1e-10, 1e-12)
     out = np.empty(4)
     phase = k.PHASE_DS if len(feet) == 2 else k.PHASE_SS
     c2, z2 = (feet[1], zetas[1]) if len(feet) == 2 else (math.nan, 0.0)
-    k.rhs(phase, np.array(state, float), P, feet[0], c2, zetas[0], z2, out)
+    k.rhs(phase, np.array(state, float), P, feet[0], grounds[0], c2, grounds[1], zetas[0], z2,
+          out)
     return out
 
 
-def loaded_lie_terms(state, feet, ref_values, law):
-    """:func:`lie_terms` of the legs loaded at ``feet`` ([c1] or [c1, c2]): (h1, L_f h1,
-    L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2])."""
+def loaded_lie_terms(state, feet, ref_values, law, grounds=(0.0, 0.0)):
+    """:func:`lie_terms` of the legs loaded at ``feet`` ([c1] or [c1, c2]) on ground heights
+    ``grounds``: (h1, L_f h1, L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2])."""
     double_support = len(feet) == 2
     h1, lf_h1, lf2_h1, g11, g12, h2, lf_h2, g21, g22 = lie_terms(
-        *state, feet[0], feet[-1] if double_support else math.nan, double_support,
-        *ref_values, law.kernel_data)
+        *state, feet[0], grounds[0], feet[-1] if double_support else math.nan, grounds[1],
+        double_support, *ref_values, law.kernel_data)
     return h1, lf_h1, lf2_h1, [g11, g12][:len(feet)], h2, lf_h2, [g21, g22][:len(feet)]
 
 
-STATES = {"SS": ((0.03, 0.955, 0.82, -0.05), [0.0]),
-          "DS": ((0.25, 0.905, 0.78, 0.02), [0.0, 0.44])}
+STATES = {"SS": ((0.03, 0.955, 0.82, -0.05), [0.0], (0.0, 0.0)),
+          "DS": ((0.25, 0.905, 0.78, 0.02), [0.0, 0.44], (0.0, 0.0)),
+          # a step down of 4 cm: the stance foot high, the leading foot low
+          "SS raised": ((0.03, 0.995, 0.82, -0.05), [0.0], (0.04, 0.0)),
+          "DS step down": ((0.25, 0.905, 0.78, 0.02), [0.0, 0.44], (0.0, -0.04))}
 
 
-@pytest.mark.parametrize("phase", ["SS", "DS"])
+@pytest.mark.parametrize("phase", list(STATES))
 def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, paper_params, phase):
-    """L_f h, L_f² h, L_g L_f h1 and L_g h2 (signs included) against the plant's field."""
-    state, feet = STATES[phase]
+    """L_f h, L_f² h, L_g L_f h1 and L_g h2 (signs included) against the plant's field, on
+    flat ground and with the feet on grounds of different heights (h1 measured above the
+    ground of the last footfall)."""
+    state, feet, grounds = STATES[phase]
     ref = refs["slow"]
     c_last = feet[-1]
+    g_last = grounds[len(feet) - 1]
     z0 = [law.zeta0] * len(feet)
 
     def h1(s):
-        return s[1] - ref.evaluate(s[0] - c_last)[0]
+        return s[1] - g_last - ref.evaluate(s[0] - c_last)[0]
 
     def h2(s):
         return s[2] - ref.evaluate(s[0] - c_last)[3]
@@ -131,17 +138,18 @@ def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, 
         s = np.array(s, float)
         return np.array([(fn(s + e) - fn(s - e)) / (2 * d) for e in np.eye(4) * d])
 
-    f0 = field(state, feet, z0, paper_params)
-    lf_h1_fd = lambda s: grad(h1, s) @ field(s, feet, z0, paper_params)  # noqa: E731
-    terms = loaded_lie_terms(state, feet, ref.evaluate(state[0] - c_last), law)
+    f0 = field(state, feet, z0, paper_params, grounds)
+    lf_h1_fd = lambda s: grad(h1, s) @ field(s, feet, z0, paper_params, grounds)  # noqa: E731
+    terms = loaded_lie_terms(state, feet, ref.evaluate(state[0] - c_last), law, grounds)
     h1v, lf_h1, lf2_h1, lg_lf_h1, h2v, lf_h2, lg_h2 = terms
+    assert h1v == pytest.approx(h1(state), abs=1e-15)
     assert lf_h1 == pytest.approx(lf_h1_fd(state), rel=1e-6, abs=1e-9)
     assert lf2_h1 == pytest.approx(grad(lf_h1_fd, state, 1e-5) @ f0, rel=1e-3, abs=1e-6)
     assert lf_h2 == pytest.approx(grad(h2, state) @ f0, rel=1e-6, abs=1e-9)
     for i in range(len(feet)):
         dz = list(z0)
         dz[i] += 1.0
-        g_i = field(state, feet, dz, paper_params) - f0       # ∂F/∂u_i (F is affine in u)
+        g_i = field(state, feet, dz, paper_params, grounds) - f0   # ∂F/∂u_i (affine in u)
         assert lg_lf_h1[i] == pytest.approx(grad(lf_h1_fd, state, 1e-5) @ g_i, rel=1e-4)
         assert lg_h2[i] == pytest.approx(grad(h2, state) @ g_i, rel=1e-6)
 
@@ -149,7 +157,7 @@ def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, 
 def test_height_law_places_the_closed_loop_poles(refs, law, paper_params):
     """With u from (17): ḧ1 + κd ḣ1 + κp h1 = 0 but for the Tikhonov damping, which leaves
     exactly −r μ²/(L² + μ²) with r the right-hand side of (17) and L = L_g1 L_f h1."""
-    state, feet = STATES["SS"]
+    state, feet, _ = STATES["SS"]
     ref = refs["slow"]
     out = stiffness_control(state, feet, ref.evaluate(state[0]), law)
     assert out.regime == REGIME_HEIGHT
@@ -464,8 +472,9 @@ def kernel_outputs(case):
         for x, y, vx, vy, c1, c2, double_support, s_footfall in samples:
             s = x - (c2 if double_support else c1)
             out.append(ref.evaluate(s, s_footfall))
-            out.extend(law_inputs_on_reference(x, y, vx, vy, c1, c2, double_support, s,
-                                               s_footfall, ref.kernel_data, law.kernel_data)
+            out.extend(law_inputs_on_reference(x, y, vx, vy, c1, 0.0, c2, 0.0, double_support,
+                                               s, s_footfall, ref.kernel_data,
+                                               law.kernel_data)
                        for law in laws)
     for inputs in sslip_inputs:
         controller = copy.copy(controller)

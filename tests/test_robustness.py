@@ -75,6 +75,35 @@ def test_a_push_that_stops_the_hip_ends_the_motion_backwards():
     assert plant.sim.outcome == "backwards"
 
 
+def test_a_ground_step_lands_the_next_foot_on_the_new_ground_once():
+    """ground_step_height from ground_step_time: the first touch-down after it (and every
+    later one) stands on the new ground, the foot already down stays at 0; a rollback over
+    the step's time repeats it; the ground is an output the controller reads."""
+    h, k_step, height = 1e-3, 50, -0.04
+    plant = plant_with(ground_step_time=k_step * h, ground_step_height=height)
+    grounds = []
+    for k in range(k_step):
+        plant.do_step(k * h, h)
+    before = plant.get_state()
+    plant.do_step(k_step * h, h)
+    after = plant.current_outputs()
+    plant.set_state(before)
+    plant.do_step(k_step * h, h)
+    assert plant.current_outputs() == after
+    for k in range(k_step + 1, 1200):
+        plant.do_step(k * h, h)
+        grounds.append((value(plant, "ground_left"), value(plant, "ground_right"),
+                        plant.get([I["contact_right"]], "Boolean")[0]))
+    assert grounds[0][:2] == (0.0, 0.0)
+    landed = [g for g in grounds if g[2]]
+    assert landed and all(g[1] == height for g in landed)   # the right foot, landed below
+    assert grounds[-1][0] == height                          # and the left foot after it
+    assert value(plant, "y_td") == pytest.approx(height + 0.996 * math.sin(math.radians(70)),
+                                                 abs=2e-3)
+    from controller.components import STIFFNESS_INPUTS
+    assert {"ground_left", "ground_right"} <= {name for name, *_ in STIFFNESS_INPUTS}
+
+
 def test_classify_counts_steps_to_the_first_of_the_recovered_run():
     y, vx = 1.0, 2.0
     good, off = (y, vx), (1.05 * y, vx)
@@ -112,7 +141,9 @@ def monkeypatch_module():
 
 SMALL_MAP = [{"disturbance": "push", "magnitude": m, "phase": p}
              for m in (-45.0, 10.0) for p in (0.0, 0.5)] + [
-            {"disturbance": "stiffness", "magnitude": 0.2, "phase": math.nan}]
+            {"disturbance": "stiffness", "magnitude": 0.2, "phase": math.nan},
+            {"disturbance": "step", "magnitude": -0.05, "phase": math.nan},
+            {"disturbance": "step", "magnitude": 0.15, "phase": math.nan}]
 
 
 def test_a_small_map_through_the_fmus(numba_fmus, tmp_path):
@@ -121,6 +152,10 @@ def test_a_small_map_through_the_fmus(numba_fmus, tmp_path):
     outcomes = {(r["magnitude"], r["phase"]): r["outcome"] for r in rows}
     assert outcomes[("10.0", "0.0")] == outcomes[("10.0", "0.5")] == "recovered"
     assert outcomes[("-45.0", "0.0")] == "fell"          # stopped: 0.56 m/s taken of 0.81
+    # 5 cm down: back on the gait above the lower ground; 15 cm up: the hip at VLO is below
+    # the new touch-down height, the foot lands there with the hip rising and lifts again
+    assert outcomes[("-0.05", "nan")] == "recovered"
+    assert outcomes[("0.15", "nan")] == "fell"
     with open(tmp_path / "r.csv", newline="") as stream:
         assert next(csv.reader(stream)) == ["disturbance", "magnitude", "phase", "outcome",
                                             "steps", "failure"]

@@ -149,3 +149,47 @@ def test_snapshot_restore_bit_identical(paper_params, slow_gait):
     sim.restore(snap)
     sim.advance(0.7)
     assert np.array_equal(first, sim.snapshot(), equal_nan=True)
+
+
+@pytest.mark.parametrize("ground", [-0.03, 0.01])
+def test_a_ground_step_agrees_with_solve_ivp_and_conserves_energy(paper_params, slow_gait,
+                                                                   ground):
+    """A step down / up before the next foothold (beyond the paper): event times and the next
+    VLO agree with the independent solve_ivp step on feet at two heights, the foothold lands
+    on the new ground at rest length, and H = K + m g y + spring energy is conserved."""
+    sim = make_sim(paper_params, slow_gait, rtol=1e-12, atol=1e-13)
+    sim.set_ground(ground)
+    h0 = sim.energies()["E_total"]
+    events = {e.kind: e for e in sim.advance(5.0, stop_after_vlo=True)}
+    y0, vx0, vy0 = vlo_state_si(slow_gait)
+    ref = ivp_step(paper_params, A70, y0, vx0, vy0, rtol=1e-13, atol=1e-14, ground=ground)
+    assert abs(events["touchdown"].time - ref["t_touchdown"]) < 1e-10
+    assert abs(events["liftoff"].time - ref["t_liftoff"]) < 1e-10
+    assert abs(events["vlo"].time - ref["period"]) < 1e-10
+    assert sim.y == pytest.approx(ref["y"], abs=1e-10)
+    assert sim.vx == pytest.approx(ref["vx"], abs=1e-10)
+    assert sim.ground(0) == ground and sim.outputs()["ground_right"] == ground
+    assert sim.outputs()["ground_left"] == 0.0          # the lifted foot stood at 0
+    assert sim.leg_length(0) < paper_params.L0
+    x_td, y_td = events["touchdown"].state[:2]
+    assert y_td - ground == pytest.approx(paper_params.L0 * math.sin(A70), abs=1e-10)
+    scale = paper_params.m * paper_params.g * paper_params.L0
+    assert abs(sim.energies()["E_total"] - h0) / scale < 1e-9
+
+
+def test_a_step_up_higher_than_the_hip_is_a_fall(paper_params, slow_gait):
+    sim = make_sim(paper_params, slow_gait)
+    sim.set_ground(1.5 * paper_params.L0)
+    sim.advance(5.0)
+    assert sim.outcome == "fall"
+
+
+def test_a_raised_ground_below_a_descending_hip_touches_down_at_once(paper_params, slow_gait):
+    """Set during the fall towards touch-down so that the hip is already below the new y_td:
+    the foot lands there and then (as after a lift-off below y_td)."""
+    sim = make_sim(paper_params, slow_gait)
+    sim.advance(0.05)
+    assert sim.phase == 1 and sim.vy < 0.0
+    sim.set_ground(0.1)
+    assert sim.phase == 2
+    assert sim.leg_length(1) == pytest.approx(paper_params.L0, abs=1e-12)

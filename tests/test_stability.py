@@ -11,7 +11,7 @@ from controller.references import PAPER_GAITS as GAITS
 from orchestration.stability import (DISTURBANCES, ClosedLoopMap, ControlledGait,
                                      fixed_point, gait_sensitivity_norm, linearise,
                                      open_loop_multipliers, open_loop_multipliers_ivp,
-                                     stability)
+                                     stability, terrain_sensitivity_norm)
 from orchestration.system import load_system
 
 
@@ -69,6 +69,27 @@ def test_the_gait_sensitivity_norm_is_that_of_the_nonlinear_response(closed_loop
         assert np.sqrt(total) == pytest.approx(gait_sensitivity_norm(lin, direction), rel=0.02)
 
 
+def test_the_terrain_sensitivity_norm_is_that_of_walking_onto_a_step(closed_loop):
+    """A 0.1 mm step before the next foothold, walked on the nonlinear map (each state
+    measured above its stance foot, so the flat map after the step), against the linearised
+    norm (at 1 mm the fast gait's response is 8 % off it: not linear any more)."""
+    step_map, z, lin = closed_loop
+    base, size = step_map(z), 1e-4
+    step = step_map(z, size)
+    total = ((step.period - base.period) / size) ** 2 + (
+        (step.step_length - base.step_length) / size) ** 2
+    state = step.z
+    for _ in range(40):
+        step = step_map(state)
+        total += ((step.period - base.period) / size) ** 2
+        total += ((step.step_length - base.step_length) / size) ** 2
+        state = step.z
+    norm = terrain_sensitivity_norm(step_map, lin)
+    assert np.sqrt(total) == pytest.approx(norm, rel=0.02)
+    # and the controller returns to the gait above the new ground
+    assert np.max(np.abs((state - z) / step_map.scale)) < 1e-6
+
+
 def test_sampled_multipliers_approach_the_continuous_law_as_h_shrinks():
     """First order in h (the hold): each halving of h about halves the distance."""
     walk = ControlledGait.of_gait("fast")
@@ -89,7 +110,7 @@ def test_cli_prints_the_multipliers_as_pairs(capsys, tmp_path):
     report = json.loads(capsys.readouterr().out)
     for key in ("open_loop_multipliers", "closed_loop_multipliers"):
         assert all(len(pair) == 2 for pair in report[key])
-    assert set(report["gait_sensitivity_norm"]) == {"push", "ground_drop"}
+    assert set(report["gait_sensitivity_norm"]) == {"push", "ground_drop", "terrain_step"}
     assert json.loads((tmp_path / "stability.json").read_text()) == report
     assert (tmp_path / "stability_convergence.png").stat().st_size > 0
 
