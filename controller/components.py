@@ -44,12 +44,15 @@ DEFAULT_BIPED_REFERENCE = Path(__file__).resolve().parent / "biped_default_refer
 _FITTED: dict[str, references.FourierReference] = {}
 
 
-def gait_reference(spec: GaitSpec, params: SslipParams) -> references.FourierReference:
+def gait_reference(spec: GaitSpec, params: SslipParams,
+                   angle_phase: bool = False) -> references.FourierReference:
     """The fitted reference of ``spec`` on ``params``: from the store shipped with an FMU,
-    else fitted once per process."""
-    key = references.reference_key(spec, params)
+    else fitted once per process; ``angle_phase``: on the stance-leg angle (always fitted:
+    the store holds the forward-position ones)."""
+    key = references.reference_key(spec, params) + ("angle" if angle_phase else "")
     if key not in _FITTED:
-        _FITTED[key] = references.load_or_fit(spec, params, REFERENCE_STORE)
+        _FITTED[key] = (references.reference_for(spec, params, angle_phase=True) if angle_phase
+                        else references.load_or_fit(spec, params, REFERENCE_STORE))
     return _FITTED[key]
 
 
@@ -151,9 +154,11 @@ class StiffnessControllerComponent(SampledController):
         integer("switch_method", PARAMETER, "0 blend over blend_steps footfalls, 1 abrupt", 0,
                 valid=SWITCH_METHOD_RANGE),
         boolean("enabled", PARAMETER, "false: u = 0 (errors still reported)", True),
-        integer("phase_origin", PARAMETER, "reference phase s measured from: 0 the most "
-                "recent footfall (eq. 11), 1 the first footfall (forward position from the "
-                "start)", 0, valid=PHASE_ORIGIN_RANGE),
+        integer("phase_origin", PARAMETER, "reference phase s: 0 forward position from the "
+                "most recent footfall (eq. 11), 1 from the first footfall (forward position "
+                "from the start), 2 the angle of the leg of the most recent footfall "
+                "(L0 sin(alpha0) tan(phi), references fitted on it)", 0,
+                valid=PHASE_ORIGIN_RANGE),
         *(real(name, INPUT, unit, text, 0.0) for name, unit, text in STIFFNESS_INPUTS),
         *(integer(name, INPUT, text, start) for name, text, start in STIFFNESS_INTEGER_INPUTS),
         *(real(name, OUTPUT, unit, text, depends_on=_ALL_INPUTS)
@@ -167,7 +172,7 @@ class StiffnessControllerComponent(SampledController):
         if self["n_switches"] == 2:
             check_relative("switch_x1", self["switch_x1"], None,
                            ("switch_x2", self["switch_x2"]), open_high=True)
-        if self["phase_origin"] != 0 and self["n_switches"] != 0:
+        if self["phase_origin"] == 1 and self["n_switches"] != 0:
             # a blend changes the step length the phase is wrapped by: from the start, the
             # phase then jumps at every blend footfall (the walk falls in the first blend)
             raise ParameterError(f"parameter phase_origin = {self['phase_origin']} (the start) "
@@ -177,7 +182,8 @@ class StiffnessControllerComponent(SampledController):
     def build(self):
         params = SslipParams.from_normalised(self["gait1_zeta"], self["beta0"], m=self["m"],
                                              lam1=self["lam1"], lam2=self["lam2"], g=self["g"])
-        refs = [self._reference(tag, params) for tag in ("gait1", "gait2")]
+        angle = PHASE_ORIGINS[self["phase_origin"]] == "stance_angle"
+        refs = [self._reference(tag, params, angle) for tag in ("gait1", "gait2")]
         order = [refs[0], refs[1], refs[0]][:self["n_switches"] + 1]
         schedule = GaitSchedule(order, [self["switch_x1"], self["switch_x2"]][:self["n_switches"]],
                                 blend_steps=self["blend_steps"],
@@ -216,10 +222,11 @@ class StiffnessControllerComponent(SampledController):
                          kv=self["kv"], zeta_min=self["zeta_min"], zeta_max=self["zeta_max"],
                          mu=self["mu"])
 
-    def _reference(self, tag: str, params: SslipParams) -> references.FourierReference:
+    def _reference(self, tag: str, params: SslipParams,
+                   angle_phase: bool) -> references.FourierReference:
         """The reference of gait ``tag``; a gait that does not exist is a bad parameter."""
         try:
-            return gait_reference(self._gait(tag), params)
+            return gait_reference(self._gait(tag), params, angle_phase)
         except GaitNotFound as missing:
             raise ParameterError(f"parameters {tag}_alpha0, {tag}_zeta, {tag}_froude (with "
                                  f"beta0): {missing}") from None

@@ -36,11 +36,13 @@ SWITCH_X_RANGE = FINITE
 BLEND_STEPS_RANGE = Range(1)
 SWITCH_METHOD_RANGE = one_of(*range(len(SWITCH_METHODS)), labels=SWITCH_METHODS)
 BLEND_CURVE_RANGE = one_of(*range(len(BLEND_CURVES)), labels=BLEND_CURVES)
-# Where the reference's phase s (eq. 11) is measured from: the most recent footfall (s = x −
-# c_last, the default) or the first footfall of the run, so that s is the forward position
-# from the start and the periodic reference runs on whatever the feet do (the paper's
-# original parametrisation, Sec. III); the controller's Integer parameter is the index
-PHASE_ORIGINS = ("footfall", "start")
+# The reference's phase s (eq. 11): the forward position from the most recent footfall (s = x
+# − c_last, the default), from the first footfall of the run (s the forward position from the
+# start, the periodic reference running on whatever the feet do: the paper's original
+# parametrisation, Sec. III), or the angle of the leg of the most recent footfall (s = L0 sin
+# α0 · tan φ, the paper's Sec. VIII suggestion; references fitted on it,
+# controller.references); the controller's Integer parameter is the index
+PHASE_ORIGINS = ("footfall", "start", "stance_angle")
 PHASE_ORIGIN_RANGE = one_of(*range(len(PHASE_ORIGINS)), labels=PHASE_ORIGINS)
 
 
@@ -126,6 +128,17 @@ class StiffnessController(PlainState):
     phase_origin: str = "footfall"
     first_footfall: float = math.nan
 
+    def __post_init__(self):
+        if self.phase_origin not in PHASE_ORIGINS:
+            raise ValueError(f"phase_origin must be one of {PHASE_ORIGINS}, got "
+                             f"{self.phase_origin!r}")
+        angle = self.phase_origin == "stance_angle"
+        for ref in self.schedule.references:
+            if ref.angle_phase != angle:
+                raise ValueError(f"reference {ref.name!r} is fitted on the "
+                                 f"{'stance-leg angle' if ref.angle_phase else 'forward position'}"
+                                 f", the controller's phase is {self.phase_origin!r}")
+
     def weight(self, blend_k=None) -> float:
         """Weight of the next gait after k footfalls of the blend (default: the current k)."""
         return self.schedule.weight(self.blend_k if blend_k is None else blend_k)
@@ -173,17 +186,24 @@ class StiffnessController(PlainState):
             self.on_footfall(c_last)
         ev_eps = eps_indicator(phase, x, feet[0], self.law.eps)
         ref = self.schedule.reference(self.segment, self.blend_k)
-        s = x - (c_last if self.phase_origin == "footfall" else self.first_footfall)
         double_support = len(feet) == 2
         g1, g2 = grounds
+        g_last = g2 if double_support else g1
+        if self.phase_origin == "start":
+            s = x - self.first_footfall
+        elif ref.angle_phase and not y - g_last > 0.0:
+            # no leg angle for a hip at or below its foot (an unconnected input's 0)
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - g_last, vx, ev_eps, ref)
+        else:       # x − c_last, or the stance-leg angle's Y tan φ (ref.phase)
+            s = ref.phase(x, y, c_last, g_last)
         if not self.enabled:
             y_ref, _, _, v_ref, _ = ref.evaluate(s)
-            return self._output(0.0, 0.0, stance_leg, REGIME_OFF,
-                                y - (g2 if double_support else g1) - y_ref, vx - v_ref, ev_eps,
-                                ref)
+            return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - g_last - y_ref,
+                                vx - v_ref, ev_eps, ref)
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
             x, y, vx, vy, feet[0], g1, c_last if double_support else math.nan, g2,
-            double_support, s, math.nan, ref.kernel_data, self.law.kernel_data)
+            double_support, s, math.nan, ref.kernel_data, self.law.kernel_data,
+            ref.angle_scale)
         return self._output(u1, u2, stance_leg, regime, h1, h2, ev_eps, ref)
 
     def _output(self, u1, u2, stance_leg, regime, h1, h2, ev_eps, ref=None) -> ControlOutput:

@@ -11,6 +11,12 @@ of phase with the body (a reference reset at VLO can: a touch-down before the hi
 the stance foot means the reset never comes, see the paper's conclusion). Over one step s
 runs from −L0 cos α0 (touch-down) to the next touch-down, one step length L_g later, so the
 series is periodic in θ = (s + L0 cos α0) / L_g.
+
+A reference may instead be fitted on the stance-leg angle (``angle_phase``; the paper's
+Sec. VIII suggestion): s = L0 sin α0 · (x − c_last)/(y − g_last) = L0 sin α0 · tan φ, φ the
+angle from the vertical of the leg of the last footfall. It equals x − c_last at both ends of
+the step (the hip at y_td), so the same period L_g and origin −L0 cos α0 hold
+(controller.stiffness_law gives the law's terms on it).
 """
 from __future__ import annotations
 
@@ -110,6 +116,7 @@ class FourierReference:
     v_jump_phase: float = 0.0
     v_jump_width: float = 0.0
     clamp_phase: bool = False
+    angle_phase: bool = False
     kernel_data: np.ndarray | tuple = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -146,6 +153,17 @@ class FourierReference:
     @property
     def s_td(self) -> float:
         return float(self.kernel_data[REF_PHASE_ORIGIN])
+
+    @property
+    def angle_scale(self) -> float:
+        """Y = L0 sin α0 of a stance-leg-angle phase s = Y tan φ; 0 for the forward one."""
+        return self.L0 * math.sin(self.alpha0) if self.angle_phase else 0.0
+
+    def phase(self, x: float, y: float, c_last: float, g_last: float = 0.0) -> float:
+        """s at hip (x, y), the last footfall at (c_last, g_last): x − c_last, or Y tan φ."""
+        if self.angle_phase:
+            return self.angle_scale * (x - c_last) / (y - g_last)
+        return x - c_last
 
     def evaluate(self, s: float, s_footfall: float = math.nan):
         """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) at phase s (ds/dx = 1), the last footfall at
@@ -247,10 +265,11 @@ def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReferenc
         return a
     if w >= 1.0:
         return b
-    impact = lambda r: (r.v_jump_phase, r.v_jump_width, r.clamp_phase)   # noqa: E731
+    impact = lambda r: (r.v_jump_phase, r.v_jump_width, r.clamp_phase, r.angle_phase)  # noqa: E731
     if impact(a) != impact(b):
         raise ValueError(f"blend: references {a.name!r} and {b.name!r} differ in the impact "
-                         f"term's phase, width or clamping: {impact(a)} vs {impact(b)}")
+                         f"term's phase, width, clamping or phase variable: {impact(a)} vs "
+                         f"{impact(b)}")
     n = max(len(a.y_coef), len(b.y_coef))
     pad = lambda c: np.pad(c, (0, n - len(c)))  # noqa: E731
     mix = lambda p, q: (1 - w) * p + w * q      # noqa: E731
@@ -261,16 +280,20 @@ def blend(a: FourierReference, b: FourierReference, w: float) -> FourierReferenc
                    name=f"{a.name}->{b.name}@{w:.3g}")
 
 
-def sample_step(gait: NaturalGait, params: SslipParams, n: int = FIT_SAMPLES):
-    """(s, y, ẋ) along one step of the natural gait on the SI system ``params``."""
+def sample_step(gait: NaturalGait, params: SslipParams, n: int = FIT_SAMPLES,
+                angle_phase: bool = False):
+    """(s, y, ẋ) along one step of the natural gait on the SI system ``params``; s the
+    forward position from the last footfall or (``angle_phase``) L0 sin α0 · tan φ."""
     si = gait.to_si(params.m, params.lam1, params.lam2, params.g)
     sim = SslipSimulator(params, si["y0"], si["vx0"], si["vy0"], gait.alpha0,
                          rtol=1e-11, atol=1e-12)
+    scale = params.L0 * math.sin(gait.alpha0)
     rows = []
     for t in np.linspace(0.0, si["period"], n, endpoint=False):
         sim.advance(t)
-        feet = sim.loaded_feet()
-        rows.append((sim.x - feet[-1][1], sim.y, sim.vx))
+        c_last = sim.loaded_feet()[-1][1]
+        s = scale * (sim.x - c_last) / sim.y if angle_phase else sim.x - c_last
+        rows.append((s, sim.y, sim.vx))
     return np.array(rows).T, si
 
 
@@ -311,14 +334,14 @@ class NestedLeastSquares:
 
 def fit_reference(gait: NaturalGait, params: SslipParams, tol_y: float = 1e-6,
                   tol_v: float = 1e-4, max_harmonics: int = MAX_HARMONICS,
-                  name: str = "") -> FourierReference:
+                  name: str = "", angle_phase: bool = False) -> FourierReference:
     """The smallest least-squares series whose max fit errors over the sampled step are
     below tol_y·L0 (height) and tol_v·√(gL0) (speed), up to ``max_harmonics`` (which is
     kept if none is); the errors reached are recorded. One QR factorisation of the largest
     design matrix gives the fits of every harmonic count (:class:`NestedLeastSquares`)."""
     check_positive("tol_y", tol_y)
     check_positive("tol_v", tol_v)
-    (s, y, v), si = sample_step(gait, params)
+    (s, y, v), si = sample_step(gait, params, angle_phase=angle_phase)
     L0, Lg = params.L0, si["step_length"]
     fits = NestedLeastSquares(design_matrix((s + L0 * math.cos(gait.alpha0)) / Lg,
                                             max_harmonics))
@@ -329,7 +352,8 @@ def fit_reference(gait: NaturalGait, params: SslipParams, tol_y: float = 1e-6,
     k = int(good[0]) + 1 if len(good) else max_harmonics
     columns = 2 * k + 1
     return FourierReference(fits.coefficients(y, columns), fits.coefficients(v, columns), Lg,
-                            gait.alpha0, L0, float(ey[k - 1]), float(ev[k - 1]), name)
+                            gait.alpha0, L0, float(ey[k - 1]), float(ev[k - 1]), name,
+                            angle_phase=angle_phase)
 
 
 def fit_series_with_impact(X: np.ndarray, theta: np.ndarray, f: np.ndarray, phases,
@@ -413,12 +437,13 @@ def reference_from_record(record: dict) -> FourierReference:
                             _or_nan(record.get("y_fit_error")),
                             _or_nan(record.get("v_fit_error")), record.get("name", ""),
                             record.get("v_jump", 0.0), record.get("v_jump_phase", 0.0),
-                            record.get("v_jump_width", 0.0), record.get("clamp_phase", False))
+                            record.get("v_jump_width", 0.0), record.get("clamp_phase", False),
+                            record.get("angle_phase", False))
 
 
 _RECORD_KEYS = ("y_coef", "v_coef", "step_length", "alpha0", "L0")   # the required ones
 # the optional ones and the JSON types they may take
-_OPTIONAL_KEYS = {"name": (str,), "clamp_phase": (bool,), "y_fit_error": (int, float, type(None)),
+_OPTIONAL_KEYS = {"name": (str,), "clamp_phase": (bool,), "angle_phase": (bool,), "y_fit_error": (int, float, type(None)),
                   "v_fit_error": (int, float, type(None)), "v_jump": (int, float),
                   "v_jump_phase": (int, float), "v_jump_width": (int, float)}
 _KIND_NAMES = {str: "a string", bool: "true or false", int: "a number", float: "a number",
@@ -461,4 +486,5 @@ def reference_record(ref: FourierReference) -> dict:
             "step_length": ref.step_length, "alpha0": ref.alpha0, "L0": ref.L0,
             "y_fit_error": ref.y_fit_error, "v_fit_error": ref.v_fit_error, "name": ref.name,
             "v_jump": ref.v_jump, "v_jump_phase": ref.v_jump_phase,
-            "v_jump_width": ref.v_jump_width, "clamp_phase": ref.clamp_phase}
+            "v_jump_width": ref.v_jump_width, "clamp_phase": ref.clamp_phase,
+            "angle_phase": ref.angle_phase}

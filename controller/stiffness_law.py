@@ -16,6 +16,15 @@ the ground of the foot the phase counts from (the last footfall: leg 1 in SS, le
 h1 = y − g_last − y*(s), so that the reference's height and its phase refer to one foot (both
 restart at a footfall). The ground is constant while a foot stands on it, so the Lie
 derivatives below are those of flat ground.
+
+Stance-leg-angle phase (the paper's suggestion for future work, Sec. VIII): s = Y (x − c)/(y − g)
+= Y tan φ, φ the angle from the vertical of the leg of the last footfall (foot at (c, g)),
+scaled by Y = L0 sin α0 so that s = x − c at both ends of the step (the hip at y_td) and the
+series keeps its period L_g. Then s depends on y too: with ṡ = s_x ẋ + s_y ẏ (s_x = Y/d,
+s_y = −s/d, d = y − g; s_xx = 0, s_xy = −Y/d², s_yy = 2s/d²),
+    L_f h1 = ẏ − y*' ṡ,   L_f² h1 = a0_y − y*'' ṡ² − y*' (s_x a0_x + s_y a0_y + 2 s_xy ẋẏ + s_yy ẏ²),
+    L_gi L_f h1 = (w_iy − y*' (s_x w_ix + s_y w_iy))/m,   L_f h2 = a0_x − ẋ*' ṡ,   L_gi h2 = w_ix/m,
+which are the forward-position terms below for s_x = 1, s_y = 0 (``angle_scale`` Y = 0).
     L_f h1 = ẏ − y*' ẋ,   L_f² h1 = a0_y − y*'' ẋ² − y*' a0_x,   L_gi L_f h1 = (w_iy − y*' w_ix)/m
     L_f h2 = a0_x − ẋ*' ẋ,                                       L_gi h2 = w_ix / m
 where a0 is the drift acceleration (ζ0 in both loaded legs). h2 has relative degree one, so
@@ -140,22 +149,38 @@ class LawOutput:
 
 
 @njit(cache=True)
-def lie_terms(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law):
+def lie_terms(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law,
+              angle_scale=0.0):
     """(h1, L_f h1, L_f² h1, L_g1 L_f h1, L_g2 L_f h1, h2, L_f h2, L_g1 h2, L_g2 h2), eqs. (16),
     (20), module doc: leg 1's foot at (c1, g1); leg 2's at (c2, g2), loaded in double support
-    only (its terms 0 otherwise); reference values (y*, y*', y*'', ẋ*, ẋ*') at the phase."""
+    only (its terms 0 otherwise); reference values (y*, y*', y*'', ẋ*, ẋ*') at the phase; the
+    phase the forward position from the last footfall, or with ``angle_scale`` Y > 0 the
+    stance-leg angle Y tan φ (module doc)."""
     m = law[LAW_M]
     w1x, w1y = unit_force(x, y - g1, c1, law)
     w2x, w2y = unit_force(x, y - g2, c2, law) if double_support else (0.0, 0.0)
     a0x = law[LAW_ZETA0] * (w1x + w2x) / m
     a0y = law[LAW_ZETA0] * (w1y + w2y) / m - law[LAW_G]
-    h1 = y - (g2 if double_support else g1) - ys
-    lf_h1 = vy - dys * vx
-    lf2_h1 = a0y - ddys * vx * vx - dys * a0x
+    g_last = g2 if double_support else g1
+    h1 = y - g_last - ys
     h2 = vx - vs
-    lf_h2 = a0x - dvs * vx
-    return (h1, lf_h1, lf2_h1, (w1y - dys * w1x) / m, (w2y - dys * w2x) / m,
-            h2, lf_h2, w1x / m, w2x / m)
+    if angle_scale == 0.0:
+        lf_h1 = vy - dys * vx
+        lf2_h1 = a0y - ddys * vx * vx - dys * a0x
+        lf_h2 = a0x - dvs * vx
+        return (h1, lf_h1, lf2_h1, (w1y - dys * w1x) / m, (w2y - dys * w2x) / m,
+                h2, lf_h2, w1x / m, w2x / m)
+    d = y - g_last
+    s = angle_scale * (x - (c2 if double_support else c1)) / d
+    s_x, s_y = angle_scale / d, -s / d
+    s_xy, s_yy = -angle_scale / (d * d), 2.0 * s / (d * d)
+    s_dot = s_x * vx + s_y * vy
+    s_ddot_drift = s_x * a0x + s_y * a0y + 2.0 * s_xy * vx * vy + s_yy * vy * vy
+    lf_h1 = vy - dys * s_dot
+    lf2_h1 = a0y - ddys * s_dot * s_dot - dys * s_ddot_drift
+    lf_h2 = a0x - dvs * s_dot
+    return (h1, lf_h1, lf2_h1, (w1y - dys * (s_x * w1x + s_y * w1y)) / m,
+            (w2y - dys * (s_x * w2x + s_y * w2y)) / m, h2, lf_h2, w1x / m, w2x / m)
 
 
 @njit(cache=True)
@@ -175,13 +200,14 @@ def damped_solve_2x2(a11, a12, a21, a22, r1, r2, mu):
 
 
 @njit(cache=True)
-def law_inputs(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law):
+def law_inputs(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law,
+               angle_scale=0.0):
     """(u1, u2, regime, h1, h2): u per leg role, eqs. (17)–(19), on reference values at the
     phase: SS (leg 1 at (c1, g1)) within ε of c1 the height law (17), outside it the velocity
     law (18); DS (leg 2 at (c2, g2) too) both, (19)–(20); damped inverses, then u clipped to
-    [ζ_min − ζ0, ζ_max − ζ0]."""
+    [ζ_min − ζ0, ζ_max − ζ0]; ``angle_scale`` as :func:`lie_terms`."""
     h1, lf_h1, lf2_h1, lg1_lf_h1, lg2_lf_h1, h2, lf_h2, lg1_h2, lg2_h2 = lie_terms(
-        x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law)
+        x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs, law, angle_scale)
     r1 = -lf2_h1 - law[LAW_KD] * lf_h1 - law[LAW_KP] * h1
     r2 = -lf_h2 - law[LAW_KV] * h2
     mu = law[LAW_MU]
@@ -200,13 +226,13 @@ def law_inputs(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, 
 
 @njit(cache=True)
 def law_inputs_on_reference(x, y, vx, vy, c1, g1, c2, g2, double_support, s, s_footfall,
-                            ref, law):
+                            ref, law, angle_scale=0.0):
     """:func:`law_inputs` on the reference ``ref`` (a FourierReference's ``kernel_data``) at
     phase s, the last footfall at phase ``s_footfall`` (eq. 11, ``fourier_values``): one
-    sample of the law, in one kernel call."""
+    sample of the law, in one kernel call; ``angle_scale`` as :func:`lie_terms`."""
     ys, dys, ddys, vs, dvs = fourier_values(s, s_footfall, ref)
     return law_inputs(x, y, vx, vy, c1, g1, c2, g2, double_support, ys, dys, ddys, vs, dvs,
-                      law)
+                      law, angle_scale)
 
 
 def stiffness_control(state, feet, ref_values, p: LawParams, grounds=(0.0, 0.0)) -> LawOutput:

@@ -114,8 +114,9 @@ class ControlledGait:
         spec, params, c = one_gait_parts(system)
         if c["phase_origin"] != 0:
             raise ValueError(f"system {system.name!r}: the controller's phase_origin is "
-                             f"{c['phase_origin']} (the start); the VLO map is built for the "
-                             f"phase from the last footfall (0), where z is the whole state")
+                             f"{c['phase_origin']}; the VLO map is built for the forward "
+                             f"phase from the last footfall (0), the one the compiled loop "
+                             f"runs, where z is the whole state")
         law = LawParams(c["m"], c["g"], c["lam1"], c["lam2"], c["beta0"], c["zeta0"],
                         eps=c["eps"], kp=c["kp"], kd=c["kd"], kv=c["kv"],
                         zeta_min=c["zeta_min"], zeta_max=c["zeta_max"], mu=c["mu"])

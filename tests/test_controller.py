@@ -100,13 +100,13 @@ def field(state, feet, zetas, p, grounds=(0.0, 0.0)):
     return out
 
 
-def loaded_lie_terms(state, feet, ref_values, law, grounds=(0.0, 0.0)):
+def loaded_lie_terms(state, feet, ref_values, law, grounds=(0.0, 0.0), angle_scale=0.0):
     """:func:`lie_terms` of the legs loaded at ``feet`` ([c1] or [c1, c2]) on ground heights
     ``grounds``: (h1, L_f h1, L_f² h1, [L_gi L_f h1], h2, L_f h2, [L_gi h2])."""
     double_support = len(feet) == 2
     h1, lf_h1, lf2_h1, g11, g12, h2, lf_h2, g21, g22 = lie_terms(
         *state, feet[0], grounds[0], feet[-1] if double_support else math.nan, grounds[1],
-        double_support, *ref_values, law.kernel_data)
+        double_support, *ref_values, law.kernel_data, angle_scale)
     return h1, lf_h1, lf2_h1, [g11, g12][:len(feet)], h2, lf_h2, [g21, g22][:len(feet)]
 
 
@@ -117,22 +117,30 @@ STATES = {"SS": ((0.03, 0.955, 0.82, -0.05), [0.0], (0.0, 0.0)),
           "DS step down": ((0.25, 0.905, 0.78, 0.02), [0.0, 0.44], (0.0, -0.04))}
 
 
+@pytest.mark.parametrize("angle_scale", [0.0, 0.936], ids=["forward", "stance angle"])
 @pytest.mark.parametrize("phase", list(STATES))
-def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, paper_params, phase):
+def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, paper_params, phase,
+                                                                      angle_scale):
     """L_f h, L_f² h, L_g L_f h1 and L_g h2 (signs included) against the plant's field, on
     flat ground and with the feet on grounds of different heights (h1 measured above the
-    ground of the last footfall)."""
+    ground of the last footfall), for the forward-position phase s = x − c_last and the
+    stance-leg-angle phase s = Y (x − c_last)/(y − g_last)."""
     state, feet, grounds = STATES[phase]
     ref = refs["slow"]
     c_last = feet[-1]
     g_last = grounds[len(feet) - 1]
     z0 = [law.zeta0] * len(feet)
 
+    def phase_of(s):
+        if angle_scale == 0.0:
+            return s[0] - c_last
+        return angle_scale * (s[0] - c_last) / (s[1] - g_last)
+
     def h1(s):
-        return s[1] - g_last - ref.evaluate(s[0] - c_last)[0]
+        return s[1] - g_last - ref.evaluate(phase_of(s))[0]
 
     def h2(s):
-        return s[2] - ref.evaluate(s[0] - c_last)[3]
+        return s[2] - ref.evaluate(phase_of(s))[3]
 
     def grad(fn, s, d=1e-7):
         s = np.array(s, float)
@@ -140,7 +148,8 @@ def test_lie_derivatives_match_finite_differences_of_the_plant_field(refs, law, 
 
     f0 = field(state, feet, z0, paper_params, grounds)
     lf_h1_fd = lambda s: grad(h1, s) @ field(s, feet, z0, paper_params, grounds)  # noqa: E731
-    terms = loaded_lie_terms(state, feet, ref.evaluate(state[0] - c_last), law, grounds)
+    terms = loaded_lie_terms(state, feet, ref.evaluate(phase_of(state)), law, grounds,
+                             angle_scale)
     h1v, lf_h1, lf2_h1, lg_lf_h1, h2v, lf_h2, lg_h2 = terms
     assert h1v == pytest.approx(h1(state), abs=1e-15)
     assert lf_h1 == pytest.approx(lf_h1_fd(state), rel=1e-6, abs=1e-9)
@@ -548,3 +557,39 @@ def test_the_reference_phase_from_the_start_ignores_later_footfalls():
         out = controller.update(0.5, 0.95, 0.8, 0.0, PHASE_SS, LEFT, [0.45])
         y_ref = ref.evaluate(0.5 - expected_origin)[0]
         assert out.h1 == pytest.approx(0.95 - y_ref, abs=1e-15)
+
+
+@pytest.mark.parametrize("name", ["slow", "fast"])
+def test_a_stance_angle_reference_is_its_gait_along_the_leg_angle(paper_params, name):
+    """The reference fitted on s = L0 sin α0 tan φ (Sec. VIII's suggestion): on fresh samples
+    of the natural gait, y*(s(q)) and ẋ*(s(q)) are the gait's height and speed; the phase
+    equals x − c_last at touch-down height, so it has the forward phase's origin and period.
+    Its fit is worse than the forward one's (the phase's rate jumps at the touch-down, where
+    the leg it measures changes: a kink in y*(s) the series smooths)."""
+    spec = SLOW_GAIT if name == "slow" else FAST_GAIT
+    ref = reference_for(spec, paper_params, angle_phase=True)
+    (s, y, v), _ = sample_step(spec.find(), paper_params, n=777, angle_phase=True)
+    assert max(abs(ref.evaluate(si)[0] - yi) for si, yi in zip(s, y)) / paper_params.L0 < 1e-4
+    assert max(abs(ref.evaluate(si)[3] - vi) for si, vi in zip(s, v)) < 1e-3
+    y_td = paper_params.L0 * math.sin(spec.alpha0)
+    assert ref.phase(0.3, y_td, 0.5) == pytest.approx(0.3 - 0.5, abs=1e-15)
+    assert ref.phase(0.3, 0.9, 0.5, g_last=-0.1) == pytest.approx(-0.2 * y_td / 1.0)
+    assert ref.angle_scale == pytest.approx(y_td)
+
+
+def test_the_controller_refuses_a_reference_of_another_phase(paper_params):
+    from controller.gait_controller import GaitSchedule, StiffnessController
+    p = paper_params
+    law = LawParams(p.m, p.g, p.lam1, p.lam2, p.beta0, p.zeta0)
+    forward = reference_for(SLOW_GAIT, p)
+    angle = reference_for(SLOW_GAIT, p, angle_phase=True)
+    with pytest.raises(ValueError, match="stance-leg angle"):
+        StiffnessController(law, GaitSchedule([angle], []))
+    with pytest.raises(ValueError, match="forward position"):
+        StiffnessController(law, GaitSchedule([forward], []), phase_origin="stance_angle")
+    with pytest.raises(ValueError, match="blend"):
+        blend(forward, angle, 0.5)
+    # a hip at or below its foot (an unconnected FMU's zero inputs) has no leg angle: u = 0
+    controller = StiffnessController(law, GaitSchedule([angle], []), phase_origin="stance_angle")
+    out = controller.update(0.0, 0.0, 0.0, 0.0, 1, 0, [0.0])
+    assert (out.u_left, out.u_right, out.regime) == (0.0, 0.0, 0)

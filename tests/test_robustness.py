@@ -243,3 +243,25 @@ def test_the_phase_from_the_start_is_refused_where_it_is_undefined(tmp_path):
     system.to_json(path)
     with pytest.raises(ValueError, match="phase_origin"):
         ControlledGait.of_system(load_system(path))
+
+
+def test_the_stance_angle_phase_walks_through_the_fmus_and_switches_gaits(numba_fmus,
+                                                                          tmp_path):
+    """phase_origin 2 (the stance-leg angle): the slow gait recovers from a push and a step
+    down through the FMUs, and the shipped gait-switch system walks both its switches with it
+    (a blend of two angle references)."""
+    walk = Walk.of_gait("slow").with_controller(phase_origin=2)
+    cases_ = [{"disturbance": "push", "magnitude": 10.0, "phase": 0.5},
+              {"disturbance": "step", "magnitude": -0.05, "phase": math.nan}]
+    rows = robustness_map(walk, cases_, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
+                          workers=2)
+    assert [r["outcome"] for r in rows] == ["recovered", "recovered"]
+    from orchestration import gait_switch as gs
+    from orchestration.master import run
+    from orchestration.system import load_system
+    system = load_system(gs.SYSTEM)
+    system.component("controller").parameters["phase_origin"] = 2
+    result = run(system, numba_fmus)
+    assert result.stop_reason == "stop_time"
+    segments = set(result.data["controller.segment"].tolist())
+    assert segments == {0, 1, 2}
