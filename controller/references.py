@@ -481,10 +481,11 @@ def read_reference_file(path) -> FourierReference:
 
 
 def reference_record(ref: FourierReference) -> dict:
-    """A reference as plain JSON-able data (coefficients, step length, α0, L0, fit errors)."""
+    """A reference as plain JSON-able data (coefficients, step length, α0, L0, fit errors);
+    ``angle_phase`` only where set (records of the forward phase stay as they were)."""
     return {"y_coef": ref.y_coef.tolist(), "v_coef": ref.v_coef.tolist(),
             "step_length": ref.step_length, "alpha0": ref.alpha0, "L0": ref.L0,
             "y_fit_error": ref.y_fit_error, "v_fit_error": ref.v_fit_error, "name": ref.name,
             "v_jump": ref.v_jump, "v_jump_phase": ref.v_jump_phase,
             "v_jump_width": ref.v_jump_width, "clamp_phase": ref.clamp_phase,
-            "angle_phase": ref.angle_phase}
+            **({"angle_phase": True} if ref.angle_phase else {})}

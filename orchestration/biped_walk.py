@@ -57,14 +57,15 @@ REFERENCE_STEP = 0
 def run_biped(control: BipedControlParams, reference: FourierReference | None = None,
               stop_time: float = WALK_STOP, start: Start = PASSIVE_START,
               params: BipedParams | None = None, locate_events: bool = True,
-              vsa: dict | None = None, fmu_dir=None, backend="local") -> CosimResult:
+              vsa: dict | None = None, fmu_dir=None, backend="local",
+              progress=None) -> CosimResult:
     """A biped experiment: :func:`biped_system` under the master, in-process by default
     (``backend="fmi"``: the FMUs in ``fmu_dir``); touch-downs and lift-offs located by
     rollback or logged at the grid, the controller sampled at every point; stops at a
-    fall."""
+    fall. ``progress``: the master's progress object."""
     system = biped_system(control, reference, stop_time, start=start, params=params, vsa=vsa)
     return run(system, fmu_dir, stop_time=stop_time, locate_events=locate_events,
-               backend=backend)
+               backend=backend, progress=progress)
 
 
 def run_passive(stop_time: float = PASSIVE_STOP, start: Start = PASSIVE_START,

@@ -233,10 +233,12 @@ def cmd_gait_map(args):
 
 
 # --- one controlled S-SLIP gait: a shipped one or a user's system file -------------------------
-def add_one_gait_args(p: argparse.ArgumentParser, gaits) -> None:
-    p.add_argument("--gait", choices=sorted(gaits), default=None,
+def add_one_gait_args(p: argparse.ArgumentParser, gaits, biped: bool = False) -> None:
+    p.add_argument("--gait", choices=sorted(gaits) + (["biped"] if biped else []),
+                   default=None,
                    help="S-SLIP gait under the stiffness controller (Sec. IV's slow or fast "
-                        "natural gait; default slow)")
+                        "natural gait; default slow)"
+                        + ("; biped: vskwalk biped-walk's walk" if biped else ""))
     p.add_argument("--system", type=Path, default=None,
                    help="instead of --gait, a system file walking one gait: instances plant "
                         "(SslipPlant) and controller (StiffnessController, n_switches 0)")
@@ -303,13 +305,14 @@ def add_robustness_args(p: argparse.ArgumentParser):
     from controller.gait_controller import PHASE_ORIGINS
     from controller.references import PAPER_GAITS
     from .robustness import DISTURBANCES
-    add_one_gait_args(p, PAPER_GAITS)
+    add_one_gait_args(p, PAPER_GAITS, biped=True)
     p.add_argument("--phase-origin", choices=PHASE_ORIGINS, default=None,
                    help="where the reference's phase is measured from: the most recent "
                         "footfall (the controller's default) or the start (forward position)")
-    p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=list(DISTURBANCES),
-                   help="push (impulse x phase), mass and/or stiffness (relative changes), "
-                        "step (of the ground before the next foothold)")
+    p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=None,
+                   help="push (impulse x phase), mass, stiffness and/or gain (relative "
+                        "changes), step (of the ground before the next foothold); default "
+                        "all (the biped: push and mass)")
     p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
                    help="largest push impulse (N s); the grid spans -max..max")
     p.add_argument("--n-magnitude", type=whole(COUNT), default=20,
@@ -317,9 +320,10 @@ def add_robustness_args(p: argparse.ArgumentParser):
     p.add_argument("--n-phase", type=whole(COUNT), default=20,
                    help="phases of the step in the grid, from VLO")
     p.add_argument("--change-max", type=number(CHANGE_MAX_RANGE), default=0.5,
-                   help="largest relative change of mass and stiffness, in (0, 1)")
+                   help="largest relative change of mass, stiffness and actuator gain, in "
+                        "(0, 1)")
     p.add_argument("--n-change", type=whole(COUNT), default=20,
-                   help="changes of mass and stiffness in the grid")
+                   help="changes of mass, stiffness and gain in the grid")
     p.add_argument("--step-max", type=number(STEP_MAX_RANGE), default=0.1,
                    help="largest ground step (m); the grid spans -max (down)..max (up)")
     p.add_argument("--n-step", type=whole(COUNT), default=20,
@@ -332,15 +336,26 @@ def add_robustness_args(p: argparse.ArgumentParser):
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
 
 
-@command("robustness", "recovery maps of an S-SLIP gait: pushes, mass and knee-stiffness "
+@command("robustness", "recovery maps of an S-SLIP gait: pushes, mass, knee-stiffness and gain "
                        "changes, ground steps, through the master and the FMUs")
 def cmd_robustness(args):
     import numpy as np
 
     from controller.gait_controller import PHASE_ORIGINS
-    from .robustness import Walk, cases, largest_tolerated, plot_maps, robustness_map
+    from .robustness import (BIPED, BIPED_DISTURBANCES, DISTURBANCES, Walk, cases,
+                             largest_tolerated, plot_maps, robustness_map)
     from .sweep import SweepInterrupted, fmu_bundle_or_dir
 
+    if args.disturbance is None:
+        args.disturbance = list(BIPED_DISTURBANCES if args.gait == BIPED else DISTURBANCES)
+    if args.gait == BIPED:
+        if args.phase_origin is not None:
+            raise ParameterError("--phase-origin is a setting of the S-SLIP's controller; "
+                                 "the biped's is not mapped")
+        unmapped = sorted(set(args.disturbance) - set(BIPED_DISTURBANCES))
+        if unmapped:
+            raise ParameterError(f"--disturbance {' '.join(unmapped)}: the biped walk is "
+                                 f"mapped for {' '.join(BIPED_DISTURBANCES)}")
     walk = one_gait(args, Walk)
     if args.phase_origin is not None and PHASE_ORIGINS.index(args.phase_origin) != 0:
         walk = walk.with_controller(phase_origin=PHASE_ORIGINS.index(args.phase_origin))
@@ -380,11 +395,15 @@ def cmd_robustness(args):
 # --- vskwalk efficiency -------------------------------------------------------------------
 def add_efficiency_args(p: argparse.ArgumentParser):
     from controller.references import PAPER_GAITS
-    p.add_argument("--gait", choices=sorted(PAPER_GAITS), default="slow",
-                   help="the speed (Froude number) and angle of attack of this gait")
+    p.add_argument("--gait", choices=sorted(PAPER_GAITS) + ["biped"], default="slow",
+                   help="the speed (Froude number) and angle of attack of this gait; biped: "
+                        "vskwalk biped-walk's walk over its knees' zeta0 (--zeta0)")
     p.add_argument("--zeta", type=number(ZETA_N_RANGE), nargs=2, default=(0.18, 0.30),
                    metavar=("MIN", "MAX"), help="normalised knee stiffness of the reference "
                                                "gaits, > 0")
+    p.add_argument("--zeta0", type=number(SSLIP_RANGES["zeta0"]), nargs=2, default=(150.0, 250.0),
+                   metavar=("MIN", "MAX"), help="--gait biped: the knees' base stiffness "
+                                               "(N m/rad), > 0")
     p.add_argument("--n-zeta", type=whole(COUNT), default=13)
     add_sweep_args(p, timeout=120.0)
     p.add_argument("--output", type=Path, default=Path("out/efficiency"))
@@ -399,24 +418,47 @@ def add_efficiency_args(p: argparse.ArgumentParser):
 def cmd_efficiency(args):
     from plant import gait_map
 
-    from .efficiency import efficiency_map, plot_efficiency
+    from .efficiency import (biped_efficiency_map, efficiency_map, plot_biped_efficiency,
+                             plot_efficiency)
     from .sweep import SweepInterrupted, fmu_bundle_or_dir
 
-    zetas = gait_map.grid(*args.zeta, args.n_zeta, "--zeta")
+    biped = args.gait == "biped"
+    zetas = (gait_map.grid(*args.zeta0, args.n_zeta, "--zeta0") if biped
+             else gait_map.grid(*args.zeta, args.n_zeta, "--zeta"))
     check_output_dir("--output", args.output)
     fmu_dir = fmus_for(args.fmu_dir)
     shared = fmu_bundle_or_dir(fmu_dir, args.scheduler)
     csv_path = args.output / "efficiency.csv"
     with output_lock("--output", args.output):
         try:
-            rows = efficiency_map(args.gait, zetas, csv_path, shared, args.scheduler,
-                                  args.workers, args.timeout, progress=not args.no_progress)
+            if biped:
+                rows = biped_efficiency_map(zetas, csv_path, shared, args.scheduler,
+                                            args.workers, args.timeout,
+                                            progress=not args.no_progress)
+            else:
+                rows = efficiency_map(args.gait, zetas, csv_path, shared, args.scheduler,
+                                      args.workers, args.timeout,
+                                      progress=not args.no_progress)
         except SweepInterrupted as stop:
             return interrupted(stop, csv_path, "cases")
         png = args.output / "efficiency.png"
-        plot_efficiency(rows, png, args.gait)
+        if biped:
+            plot_biped_efficiency(rows, png)
+        else:
+            plot_efficiency(rows, png, args.gait)
     if args.json:
         print(json_text(rows, indent=2))
+        return 0
+    if biped:
+        print(f"{'zeta0':>7} {'outcome':>14} {'CoT el.':>8} {'CoT knees':>9} {'speed':>6}")
+        for r in rows:
+            if r["outcome"] == "walked":
+                print(f"{float(r['zeta0']):7.1f} {r['outcome']:>14} "
+                      f"{float(r['cost_of_transport']):8.4f} "
+                      f"{float(r['cost_of_transport_knees']):9.4f} {float(r['speed']):6.3f}")
+            else:
+                print(f"{float(r['zeta0']):7.1f} {r['outcome']:>14}")
+        print(f"wrote {csv_path} and {png}")
         return 0
     print(f"{'zeta_ref':>9} {'outcome':>16} {'CoT':>8} {'W+ (J)':>8} {'net (J)':>8} "
           f"{'max|u|':>7}")

@@ -12,6 +12,9 @@ Disturbances (the CSV's ``disturbance, magnitude, phase``):
   (a payload the law does not know of);
 * ``stiffness``: the knees' base stiffness ζ0 (1 + magnitude) (the controller's zeta0, which
   the actuator realises; the reference stays the nominal gait's);
+* ``gain``: the knee actuators realise (1 + magnitude) times the commanded stiffness (the
+  KneeActuator's ``gain``: a calibration error the law does not know of, unlike
+  ``stiffness``; the instance ``actuator``);
 * ``step``: a step of the ground, ``magnitude`` m (up positive), before the next foothold
   after the gait's PUSH_STEP-th VLO: every later foothold is that much higher (the SslipPlant
   parameters ground_step_time and ground_step_height). The controller measures the hip's
@@ -26,7 +29,8 @@ height and speed are within 1 % of the gait's for RECOVERY_STEPS consecutive ste
 HORIZON_STEPS steps (``steps``: the step at which those begin), ``fell`` when the run ends
 early (the plant's failure; ``steps``: the steps it made after the disturbance),
 ``other_gait`` when it walks on outside that band (``steps``: the steps made in the run,
-which lasts HORIZON_STEPS nominal periods and 30 % more), ``timeout`` when the case ran out
+which lasts HORIZON_STEPS nominal periods and 30 % more), ``stopped`` when it stays up but
+makes no step after the disturbance (the biped can stand and rock), ``timeout`` when the case ran out
 of time; a run ended by anything else is an error (the sweep writes ``error: ...``).
 Beside the issue's columns, ``failure`` names how a fallen case ended (the plant's failure:
 flight, leading_leg_leaves, fall, backwards).
@@ -51,10 +55,11 @@ from .master import CosimError, run
 from .sweep import Sweep, fmu_folder, run_sweep
 from .system import load_system, system_from_dict
 
-DISTURBANCES = ("push", "mass", "stiffness", "step")
+DISTURBANCES = ("push", "mass", "stiffness", "gain", "step")
 KEYS = ("disturbance", "magnitude", "phase")
 FIELDS = ("outcome", "steps", "failure")
-OUTCOMES = ("recovered", "other_gait", "fell", "timeout")
+OUTCOMES = ("recovered", "other_gait", "stopped", "fell", "timeout")
+_OUTCOME_COLOURS = ("tab:green", "gold", "tab:orange", "tab:red", "tab:gray")
 RECOVERY_STEPS = 5
 HORIZON_STEPS = 20
 PUSH_STEP = 2            # the push acts in the step after the gait's 2nd VLO
@@ -116,25 +121,65 @@ def gait_system(gait: Gait):
     return system
 
 
+BIPED = "biped"          # the name of the biped walk among the gaits a map takes
+BIPED_DISTURBANCES = ("push", "mass")
+BIPED_TARGET_VLOS = 10   # VLOs per leg of the undisturbed walk averaged for its targets
+BIPED_SETTLE = 20.0      # s of undisturbed walk before those (it has settled by then)
+
+
 @dataclass(frozen=True)
 class Walk:
-    """What a map disturbs: an S-SLIP system walking one gait under the stiffness controller
-    (as a dict, so that it goes to workers as data), the gait it must keep (its natural VLO
-    height and speed on the system's plant), its period, and the plant's mass and the
-    controller's ζ0 that the parameter changes scale."""
+    """What a map disturbs: a system walking one gait (as a dict, so that it goes to
+    workers as data), the gait it must keep (VLO height and speed, per stance leg: left,
+    right), its period, and the plant's mass and the controller's ζ0 that the parameter
+    changes scale. ``kind``: "sslip" (the stiffness controller on the S-SLIP) or "biped"
+    (the Sec. VI controller on the biped, ``vskwalk biped-walk``'s system)."""
 
     name: str
     system: dict
-    target_y: float
-    target_vx: float
+    target_y: tuple
+    target_vx: tuple
     period: float
     m: float
     zeta0: float
+    kind: str = "sslip"
 
     @classmethod
     def of_gait(cls, name: str) -> "Walk":
-        """A gait of Sec. IV (controller.references.PAPER_GAITS) on the gait-switch system."""
+        """A gait of Sec. IV (controller.references.PAPER_GAITS) on the gait-switch system,
+        or ``"biped"``: :meth:`of_biped`."""
+        if name == BIPED:
+            return cls.of_biped()
         return cls.of_system(gait_system(Gait.of(name)), f"{name} gait")
+
+    @classmethod
+    def of_biped(cls) -> "Walk":
+        """``vskwalk biped-walk``'s system (the Sec. VI controller with its default
+        reference, vsaUT-II knees) walking from its start; the gait to keep is its own
+        settled walk (a left and a right step differ: per-leg VLO targets, the mean of
+        BIPED_TARGET_VLOS VLOs each after BIPED_SETTLE s, in-process)."""
+        from controller.components import DEFAULT_BIPED_REFERENCE
+        from controller.references import read_reference_file
+        from plant.biped_model import BipedParams
+        from .biped_walk import VSA_WALK, WALK_CONTROL, biped_system
+        reference = read_reference_file(DEFAULT_BIPED_REFERENCE)
+        horizon = BIPED_SETTLE + 2 * BIPED_TARGET_VLOS * 0.8 + 1.0
+        system = biped_system(WALK_CONTROL, reference, horizon, vsa=VSA_WALK)
+        result = run(system, None, stop_time=horizon, backend="local")
+        if result.stop_reason != "stop_time":
+            raise RuntimeError(f"the undisturbed biped walk ended early: "
+                               f"{result.stop_description()}")
+        vlo = biped_vlo_states(result)
+        settled = vlo[vlo["time"] > BIPED_SETTLE]
+        targets = []
+        for leg in (0, 1):
+            mine = settled[settled["stance"] == leg][:BIPED_TARGET_VLOS]
+            targets.append((float(np.mean(mine["y"])), float(np.mean(mine["vx"]))))
+        params = BipedParams()
+        return cls("biped walk", system.to_dict(), (targets[0][0], targets[1][0]),
+                   (targets[0][1], targets[1][1]), float(np.mean(np.diff(settled["time"]))),
+                   params.m_upper_left + params.m_upper_right + 2 * params.m_lower,
+                   WALK_CONTROL.zeta0, kind=BIPED)
 
     @classmethod
     def of_system(cls, system, name: str | None = None) -> "Walk":
@@ -142,8 +187,8 @@ class Walk:
         gait 1 on the plant's parameters."""
         spec, params, _ = one_gait_parts(system)
         gait = Gait.on(spec, params)
-        return cls(name or system.name, system.to_dict(), gait.y0, gait.vx0, gait.period,
-                   params.m, params.zeta0)
+        return cls(name or system.name, system.to_dict(), (gait.y0, gait.y0),
+                   (gait.vx0, gait.vx0), gait.period, params.m, params.zeta0)
 
     def with_controller(self, **parameters) -> "Walk":
         """The same walk with controller parameters set (e.g. phase_origin)."""
@@ -197,6 +242,9 @@ def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: floa
                      push_vlo_time: float):
     """``walk``'s system with one disturbance; returns (system, time it starts)."""
     system = system_from_dict(walk.system, source=walk.name)
+    if walk.kind == BIPED and disturbance not in BIPED_DISTURBANCES:
+        raise ValueError(f"the biped walk is mapped for {list(BIPED_DISTURBANCES)}, not "
+                         f"{disturbance!r}")
     if disturbance == "push":
         if not 0.0 <= phase < 1.0:
             raise ValueError(f"push phase must lie in [0, 1), got {phase!r}")
@@ -211,27 +259,76 @@ def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: floa
     if not magnitude > -1.0:
         raise ValueError(f"{disturbance} change must be > -1 (a factor 1 + magnitude > 0), "
                          f"got {magnitude!r}")
-    if disturbance == "mass":
+    if disturbance == "mass" and walk.kind == BIPED:
+        # every link heavier by the same factor (its inertia with it); the law keeps its model
+        plant = system.component("plant").parameters
+        from plant.biped_model import BipedParams
+        nominal = BipedParams()
+        for name in ("m_upper_left", "m_upper_right", "m_lower"):
+            plant[name] = getattr(nominal, name) * (1.0 + magnitude)
+    elif disturbance == "mass":
         system.component("plant").parameters["m"] = walk.m * (1.0 + magnitude)
     elif disturbance == "stiffness":
         system.component("controller").parameters["zeta0"] = walk.zeta0 * (1.0 + magnitude)
+    elif disturbance == "gain":
+        names = [c.name for c in system.components]
+        if "actuator" not in names:
+            raise ValueError(f"system {walk.name!r}: the gain disturbance needs an instance "
+                             f"'actuator' (KneeActuator.fmu); the instances are {names}")
+        system.component("actuator").parameters["gain"] = 1.0 + magnitude
     else:
         raise ValueError(f"disturbance must be one of {list(DISTURBANCES)}, got "
                          f"{disturbance!r}")
     return system, 0.0
 
 
-def classify(vlo_y, vlo_vx, target_y: float, target_vx: float, fell: bool) -> tuple[str, int]:
-    """(outcome, steps) from the VLO states after a disturbance (module docstring)."""
-    within = [abs(y / target_y - 1.0) <= gs.TOLERANCE and abs(vx / target_vx - 1.0)
-              <= gs.TOLERANCE for y, vx in zip(vlo_y, vlo_vx)][:HORIZON_STEPS]
+def classify(vlo_y, vlo_vx, target_y, target_vx, fell: bool) -> tuple[str, int]:
+    """(outcome, steps) from the VLO states after a disturbance (module docstring); the
+    targets one value, or one per VLO (the biped's per stance leg)."""
+    n = len(vlo_y)
+    target_y, target_vx = np.broadcast_to(target_y, n), np.broadcast_to(target_vx, n)
+    within = [abs(y / ty - 1.0) <= gs.TOLERANCE and abs(vx / tv - 1.0) <= gs.TOLERANCE
+              for y, vx, ty, tv in zip(vlo_y, vlo_vx, target_y, target_vx)][:HORIZON_STEPS]
     for first in range(len(within) - RECOVERY_STEPS + 1):
         if all(within[first:first + RECOVERY_STEPS]):
             return "recovered", first + 1
-    return ("fell" if fell else "other_gait"), len(within)
+    if fell:
+        return "fell", len(within)
+    return ("other_gait" if within else "stopped"), len(within)
 
 
 _NOMINAL: dict = {}
+
+
+def vlo_states(walk: Walk, result) -> np.ndarray:
+    """The VLOs of a run: time, stance leg, hip height above the stance foot, speed."""
+    if walk.kind == BIPED:
+        return biped_vlo_states(result)
+    rows = gs.vlo_rows(result)
+    out = np.empty(len(rows), dtype=VLO_DTYPE)
+    out["time"], out["stance"] = rows["time"], rows["plant.stance_leg"]
+    out["y"], out["vx"] = height_above_stance_foot(rows), rows["plant.vx"]
+    return out
+
+
+VLO_DTYPE = [("time", float), ("stance", int), ("y", float), ("vx", float)]
+
+
+def biped_vlo_states(result) -> np.ndarray:
+    """:func:`vlo_states` of a biped run: the VLOs of orchestration.biped_analysis (the hip
+    over the stance foot in single support, on the recorded points), y and ẋ interpolated
+    there (flat ground)."""
+    from plant.codes import LEGS
+
+    from .biped_analysis import vlo_times
+    data = result.data
+    times = vlo_times(data)
+    out = np.empty(len(times), dtype=VLO_DTYPE)
+    out["time"] = [t for t, _ in times]
+    out["stance"] = [LEGS.index(label.removeprefix("vlo_")) for _, label in times]
+    out["y"] = np.interp(out["time"], data["time"], data["plant.y"])
+    out["vx"] = np.interp(out["time"], data["time"], data["plant.vx"])
+    return out
 
 
 def push_vlo_time(walk: Walk, fmu_dir) -> float:
@@ -240,7 +337,7 @@ def push_vlo_time(walk: Walk, fmu_dir) -> float:
     if key not in _NOMINAL:
         result = run(system_from_dict(walk.system, source=walk.name), fmu_dir,
                      stop_time=(PUSH_STEP + 0.5) * walk.period, step=STEP)
-        times = [e.time for e in result.events if e.indicator == "ev_vlo"]
+        times = vlo_states(walk, result)["time"].tolist()
         if len(times) < PUSH_STEP:
             raise RuntimeError(f"the undisturbed walk {walk.name!r} made {len(times)} VLOs "
                                f"in {PUSH_STEP + 0.5} periods ({result.stop_description()})")
@@ -270,12 +367,13 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     if result.stop_reason != "stop_time" and not fell:
         raise RuntimeError(f"the run ended with {result.stop_reason}: "
                            f"{result.stop_description()}")
-    vlo = gs.vlo_rows(result)
+    vlo = vlo_states(walk, result)
     vlo = vlo[vlo["time"] > start + VLO_CLEARANCE]
-    outcome, steps = classify(height_above_stance_foot(vlo), vlo["plant.vx"], walk.target_y,
-                              walk.target_vx, fell)
+    outcome, steps = classify(vlo["y"], vlo["vx"], np.take(walk.target_y, vlo["stance"]),
+                              np.take(walk.target_vx, vlo["stance"]), fell)
     # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
-    failure = result.stop_description().rsplit(": ", 1)[-1] if fell else ""
+    failure = ("fall" if walk.kind == BIPED else
+               result.stop_description().rsplit(": ", 1)[-1]) if fell else ""
     return {"outcome": outcome, "steps": steps, "failure": failure}
 
 
@@ -290,8 +388,8 @@ ROBUSTNESS = Sweep(robustness_case, KEYS, FIELDS)
 
 
 def cases(disturbances, push_magnitudes, phases, changes, steps=()) -> list[dict]:
-    """The grid: every push magnitude at every phase, every change of mass and stiffness,
-    every ground step height (m)."""
+    """The grid: every push magnitude at every phase, every change of mass, stiffness and
+    actuator gain, every ground step height (m)."""
     out = []
     for disturbance in disturbances:
         if disturbance == "push":
@@ -343,7 +441,8 @@ def plot_maps(rows: list[dict], folder: Path, name: str) -> list[Path]:
 
     from .plots import _pyplot, save_figure
     plt = _pyplot()
-    colours = ListedColormap(["tab:green", "gold", "tab:red", "tab:gray"])
+    colours = ListedColormap(list(_OUTCOME_COLOURS))
+    top = len(OUTCOMES) - 1
     written = []
     push = [r for r in rows if r["disturbance"] == "push"]
     if push:
@@ -353,12 +452,12 @@ def plot_maps(rows: list[dict], folder: Path, name: str) -> list[Path]:
         fig, ax = plt.subplots(figsize=(8, 6))
         for r in push:
             i, j = magnitudes.index(float(r["magnitude"])), phases.index(float(r["phase"]))
-            grid[i, j] = OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else 3
+            grid[i, j] = OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else top
             if r["outcome"] == "recovered" and len(phases) <= 24:
                 ax.text(phases[j], magnitudes[i], r["steps"], ha="center", va="center",
                         fontsize=6)
         ax.pcolormesh(_edges(phases), _edges(magnitudes), grid, cmap=colours, vmin=-0.5,
-                      vmax=3.5, shading="flat")
+                      vmax=top + 0.5, shading="flat")
         ax.set_xlabel("phase of the step at which the push acts (from VLO)")
         ax.set_ylabel("push impulse (N s, forward +)")
         ax.set_title(f"{name}: recovery from a push (numbers: steps to recover)")
@@ -375,10 +474,10 @@ def plot_maps(rows: list[dict], folder: Path, name: str) -> list[Path]:
             mine = sorted((r for r in changes if r["disturbance"] == kind),
                           key=lambda r: float(r["magnitude"]))
             x = [100.0 * float(r["magnitude"]) for r in mine]
-            codes = [OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else 3
+            codes = [OUTCOMES.index(r["outcome"]) if r["outcome"] in OUTCOMES else top
                      for r in mine]
             ax.pcolormesh(_edges(x), [0, 1], np.array([codes]), cmap=colours, vmin=-0.5,
-                          vmax=3.5, shading="flat")
+                          vmax=top + 0.5, shading="flat")
             ax.set_yticks([])
             ax.set_ylabel(kind)
             ax.set_xlabel(AXIS_LABELS[kind])
@@ -393,6 +492,7 @@ def plot_maps(rows: list[dict], folder: Path, name: str) -> list[Path]:
 
 # x axes of the one-dimensional maps (their magnitudes × 100: % or cm)
 AXIS_LABELS = {"mass": "change of hip mass (%)", "stiffness": "change of knee stiffness ζ0 (%)",
+               "gain": "knee actuator gain error, realised / commanded − 1 (%)",
                "step": "ground step before the next foothold (cm, up +)"}
 
 

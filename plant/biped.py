@@ -369,6 +369,20 @@ class BipedSimulator:
         twin._work = workspace()
         return twin
 
+    def push(self, impulse: float):
+        """A horizontal impulse (N s, forward positive) on the hip, now: q̇ jumps by
+        M(q)⁻¹ e_x · impulse (the hip's position is q[IX], so e_x is the impulse's
+        generalised direction), q does not. The contact is compliant, so the ground takes
+        no impulse of its own."""
+        impulse = check_finite("impulse", impulse)
+        if self.params.pin_hip:
+            raise ParameterError("a push needs a free hip (pin_hip is set)")
+        q = self.hs[H_S:H_S + NS]
+        force = np.zeros(NQ)
+        force[IX] = impulse
+        self.hs[H_S + NQ:H_S + 2 * NQ] += np.linalg.solve(bm.mass_matrix(q, self.P), force)
+        self._outputs = None
+
     def snapshot(self) -> np.ndarray:
         """Complete state (time, q, q̇, friction anchors, inputs, step size, last event
         time) as one array."""

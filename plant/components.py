@@ -38,6 +38,45 @@ EVENT_TIME_DESCRIPTION = ("time of the last event the plant located inside its l
                           "(a master may step straight to it); NaN if none")
 
 
+def push_parameters(what: str) -> tuple:
+    """The push_time / push_impulse parameters of a plant (``what``: the body pushed)."""
+    return (real("push_time", PARAMETER, "s", f"time of a horizontal push on {what} (with "
+                 "push_impulse), >= 0", 0.0, valid=PUSH_RANGES["push_time"]),
+            real("push_impulse", PARAMETER, "N.s", "impulse of that push, forward positive, "
+                 "at push_time (at the start if push_time is the start time; never if before "
+                 "it); 0: no push", 0.0, valid=PUSH_RANGES["push_impulse"]))
+
+
+def timed_push(component) -> list:
+    """[(time, action)] of the component's push, if its impulse is set."""
+    if component["push_impulse"] == 0.0:
+        return []
+    return [(component["push_time"], lambda: component.sim.push(component["push_impulse"]))]
+
+
+def advance_through_disturbances(sim, t_end: float, disturbances, running) -> list:
+    """Advance ``sim`` to t_end, stopping at each disturbance time inside (sim.t, t_end] to
+    apply it. By the simulator's own clock, which is part of its state: a rollback repeats
+    a disturbance and grid round-off cannot apply one twice. Returns the events the
+    simulator reports (none for one whose advance returns None)."""
+    events = []
+    for at, disturb in disturbances:
+        if sim.t < at <= t_end and running():
+            events += sim.advance(at) or []
+            if running():
+                disturb()
+    if running():
+        events += sim.advance(t_end) or []
+    return events
+
+
+def apply_disturbances_at_start(component) -> None:
+    """The disturbances timed at the start time act on the initial state."""
+    for at, disturb in component._disturbances():
+        if at == component.time:
+            disturb()
+
+
 # --- S-SLIP plant (paper Sec. II) ------------------------------------------------------------
 _S = PAPER_SSLIP
 SSLIP_REAL_OUTPUTS = [
@@ -118,12 +157,7 @@ class SslipPlantComponent(Component):
              1e-12, valid=SSLIP_SOLVER_RANGES["atol"]),
         integer("stance_leg0", PARAMETER, "initial stance leg: 0 left, 1 right", 0,
                 valid=STANCE_LEG_RANGE),
-        real("push_time", PARAMETER, "s", "time of a horizontal push on the hip (with "
-             "push_impulse), >= 0", 0.0, valid=PUSH_RANGES["push_time"]),
-        real("push_impulse", PARAMETER, "N.s", "impulse of that push, forward positive: the "
-             "hip's speed jumps by push_impulse / m at push_time (at the start if push_time is "
-             "the start time; never if before it); 0: no push", 0.0,
-             valid=PUSH_RANGES["push_impulse"]),
+        *push_parameters("the hip (its speed jumps by push_impulse / m)"),
         real("ground_step_time", PARAMETER, "s", "time from which the ground ahead is "
              "ground_step_height higher, >= 0", 0.0, valid=PUSH_RANGES["push_time"]),
         real("ground_step_height", PARAMETER, "m", "height of the ground under every "
@@ -159,9 +193,7 @@ class SslipPlantComponent(Component):
                                   rtol=self["rtol"], atol=self["atol"])
         self.sim.set_alpha0_next(self["alpha0_next"])
         self["event_time"] = math.nan
-        for at, disturb in self._disturbances():
-            if at == self.time:
-                disturb()                            # a disturbance at the start
+        apply_disturbances_at_start(self)
 
     def compute_outputs(self):
         _SSLIP_OUTPUTS.publish(self.values, self.sim.output_array())
@@ -180,25 +212,17 @@ class SslipPlantComponent(Component):
             return self._stopped()
         v = self.values
         sim.set_inputs(v[_SSLIP_ZETA_L], v[_SSLIP_ZETA_R], v[_SSLIP_ALPHA0_NEXT])
-        events = []
         if v[_SSLIP_PUSH_IMPULSE] != 0.0 or v[_SSLIP_GROUND_STEP_HEIGHT] != 0.0:
-            # steps over a disturbance's time, by the simulator's own clock (part of its
-            # state, so a rollback repeats it and grid round-off cannot apply it twice)
-            for at, disturb in self._disturbances():
-                if sim.t < at <= t + h and sim.running:
-                    events += sim.advance(at)
-                    if sim.running:
-                        disturb()
-        if sim.running:
-            events += sim.advance(t + h)
+            events = advance_through_disturbances(sim, t + h, self._disturbances(),
+                                                  lambda: sim.running)
+        else:
+            events = sim.advance(t + h)
         v[_SSLIP_EVENT_TIME] = events[-1].time if events else math.nan
         return True if sim.running else self._stopped()
 
     def _disturbances(self) -> list:
         """(time, action) of the push and the ground step that are set, in time order."""
-        out = []
-        if self["push_impulse"] != 0.0:
-            out.append((self["push_time"], lambda: self.sim.push(self["push_impulse"])))
+        out = timed_push(self)
         if self["ground_step_height"] != 0.0:
             out.append((self["ground_step_time"],
                         lambda: self.sim.set_ground(self["ground_step_height"])))
@@ -334,8 +358,12 @@ class KneeActuatorComponent(Component):
              _I.zeta_max, valid=IDEAL_ACTUATOR_RANGES["zeta_max"]),
         real("tau", PARAMETER, "s", "time constant of the first-order lag; 0 = ideal (direct "
              "feedthrough)", _I.tau, valid=IDEAL_ACTUATOR_RANGES["tau"]),
+        real("gain", PARAMETER, "1", "realised over commanded stiffness, > 0 (the command is "
+             "scaled before the clip: a calibration error the controller does not know of); "
+             "1: exact", _I.gain, valid=IDEAL_ACTUATOR_RANGES["gain"]),
         integer("mode", PARAMETER, "actuator model: 0 ideal (Sec. III); 1 vsaUT-II lumped model "
-                "(Sec. V; zeta0, zeta_min, zeta_max and tau unused, parameters vsa_* used)",
+                "(Sec. V; zeta0, zeta_min, zeta_max, tau and gain unused, parameters vsa_* "
+                "used)",
                 MODE_IDEAL, valid=MODE_RANGE),
         *(real(VSA_PREFIX + f.name, PARAMETER, PARAMETER_INFO[f.name].unit,
                f"mode 1 (vsaUT-II): {PARAMETER_INFO[f.name].description}", getattr(_V, f.name),
@@ -418,21 +446,23 @@ class KneeActuatorComponent(Component):
         self.actuator.restore(state)
 
     def _clipped(self, zeta_cmd) -> tuple[float, float]:
-        low, high = self["zeta_min"], self["zeta_max"]
-        return tuple(clip_stiffness(z, low, high) for z in zeta_cmd)
+        low, high, gain = self["zeta_min"], self["zeta_max"], self["gain"]
+        return tuple(clip_stiffness(z, low, high, gain) for z in zeta_cmd)
 
     @staticmethod
     def _feed_commands_through(v: list) -> None:
         """The ideal actuator without lag (Sec. III): the commanded stiffness clipped to
-        [zeta_min, zeta_max] and the commanded equilibrium angle, into the outputs."""
-        low, high = v[_ZETA_MIN], v[_ZETA_MAX]
-        v[_ZETA_L] = clip_stiffness(v[_ZETA_CMD_L], low, high)
-        v[_ZETA_R] = clip_stiffness(v[_ZETA_CMD_R], low, high)
+        [zeta_min, zeta_max] (after the gain) and the commanded equilibrium angle, into the
+        outputs."""
+        low, high, gain = v[_ZETA_MIN], v[_ZETA_MAX], v[_GAIN]
+        v[_ZETA_L] = clip_stiffness(v[_ZETA_CMD_L], low, high, gain)
+        v[_ZETA_R] = clip_stiffness(v[_ZETA_CMD_R], low, high, gain)
         v[_BETA_EQ_L], v[_BETA_EQ_R] = v[_BETA_EQ_CMD_L], v[_BETA_EQ_CMD_R]
 
     def _params(self) -> IdealActuatorParams:
         return IdealActuatorParams(zeta0=self["zeta0"], zeta_min=self["zeta_min"],
-                                   zeta_max=self["zeta_max"], tau=self["tau"])
+                                   zeta_max=self["zeta_max"], tau=self["tau"],
+                                   gain=self["gain"])
 
     def _vsa_params(self) -> VsaParams:
         """The vsaUT-II parameters; a bad one raises naming its variable vsa_<name>."""
@@ -457,8 +487,8 @@ _KNEE_SLOTS = {prefix: tuple(KneeActuatorComponent.index[f"{prefix}_{leg}"] for 
                for prefix in ("zeta_cmd", "beta_eq_cmd", "beta", "dbeta", "zeta", "beta_eq",
                               "power", "E_act", "power_stiffness", "power_equilibrium", "pivot")}
 # the value slots of the per-step work, by name
-_MODE, _ZETA_MIN, _ZETA_MAX = (KneeActuatorComponent.index[name]
-                               for name in ("mode", "zeta_min", "zeta_max"))
+_MODE, _ZETA_MIN, _ZETA_MAX, _GAIN = (KneeActuatorComponent.index[name]
+                                      for name in ("mode", "zeta_min", "zeta_max", "gain"))
 (_ZETA_CMD_L, _ZETA_CMD_R), (_BETA_EQ_CMD_L, _BETA_EQ_CMD_R) = (_KNEE_SLOTS["zeta_cmd"],
                                                                 _KNEE_SLOTS["beta_eq_cmd"])
 (_ZETA_L, _ZETA_R), (_BETA_EQ_L, _BETA_EQ_R) = _KNEE_SLOTS["zeta"], _KNEE_SLOTS["beta_eq"]
@@ -652,6 +682,7 @@ class BipedPlantComponent(Component):
           for name, unit, value, text, where in BIPED_PARAMETERS),
         string("state0", PARAMETER, "initial state as a JSON list (q, dq, friction anchors; "
                "docs/biped.md); empty: standing, feet_apart and drop", ""),
+        *push_parameters("the hip (the velocities jump by M(q)^-1 e_x push_impulse)"),
         *(real(name, INPUT, unit, text, value) for name, unit, value, text in BIPED_INPUTS),
         *_biped_outputs(),
     )
@@ -670,6 +701,7 @@ class BipedPlantComponent(Component):
         self.sim = BipedSimulator(params, self._start_state(params), t0=self.time,
                                   rtol=self["rtol"], atol=self["atol"])
         self._apply_inputs()
+        apply_disturbances_at_start(self)
 
     def _start_state(self, params: BipedParams) -> np.ndarray:
         """The state ``state0`` gives (ParameterError naming it if it is not a JSON list of
@@ -701,11 +733,17 @@ class BipedPlantComponent(Component):
 
     def advance(self, t, h):
         self._apply_inputs()
-        self.sim.advance(t + h)
+        if self.values[_BIPED_PUSH_IMPULSE] != 0.0:
+            advance_through_disturbances(self.sim, t + h, self._disturbances(), lambda: True)
+        else:
+            self.sim.advance(t + h)
         if self.sim.output_array()[_BIPED_PHASE] == PHASE_FALLEN:
             self.stop_message = f"biped fell at t = {t + h:.6f} s (hip below y_fall)"
             return False
         return True
+
+    def _disturbances(self) -> list:
+        return timed_push(self)
 
     def model_state(self):
         return self.sim.snapshot()
@@ -726,3 +764,4 @@ _BIPED_OUTPUTS = OutputMap(BipedPlantComponent, _BIPED_NAMES)
 _BIPED_FEEDTHROUGH = OutputMap(BipedPlantComponent, _BIPED_NAMES, feedthrough_only=True)
 _BIPED_INPUT_SLOTS = tuple(BipedPlantComponent.index[name] for name, *_ in BIPED_INPUTS)
 _BIPED_INPUT_VALUES = itemgetter(*_BIPED_INPUT_SLOTS)   # in the order of set_inputs
+_BIPED_PUSH_IMPULSE = BipedPlantComponent.index["push_impulse"]

@@ -5,7 +5,9 @@ restricted to U_i = {u_i ∈ R | 0 < ζ0 + u_i < ∞}, so that the stiffness sta
 The ideal actuator realises the commanded stiffness ζ_cmd = ζ0 + u:
 
 * the actual stiffness is the command clipped to [zeta_min, zeta_max] (by default
-  [1 % of ζ0, ζ0 + 1000 N m/rad]; Sec. VII uses [0, ζ0 + 1000] for the biped);
+  [1 % of ζ0, ζ0 + 1000 N m/rad]; Sec. VII uses [0, ζ0 + 1000] for the biped); beyond the
+  paper, ``gain`` scales the command first (gain · ζ_cmd, then clipped: a calibration error
+  of the actuator that the controller does not know of; 1 by default);
 * with ``tau = 0`` it follows the command instantly (direct feedthrough); with ``tau > 0``
   it follows through a first-order lag dζ/dt = (ζ_target − ζ)/tau, discretised exactly
   for a command held constant over the step, so the result does not depend on how a
@@ -42,7 +44,7 @@ U_MAX = 1000.0               # N m/rad
 ZETA_MIN_FRACTION = 0.01
 # Valid ranges of IdealActuatorParams (N m/rad, s); also zeta_min <= zeta_max.
 IDEAL_ACTUATOR_RANGES = {"zeta0": POSITIVE, "zeta_min": NON_NEGATIVE, "zeta_max": NON_NEGATIVE,
-                         "tau": NON_NEGATIVE}
+                         "tau": NON_NEGATIVE, "gain": POSITIVE}
 
 
 @dataclass(frozen=True)
@@ -54,6 +56,7 @@ class IdealActuatorParams:
     zeta_min: float = ZETA_MIN_FRACTION * PAPER_SSLIP.zeta0
     zeta_max: float = PAPER_SSLIP.zeta0 + U_MAX
     tau: float = 0.0
+    gain: float = 1.0
 
     def __post_init__(self):
         for name, valid in IDEAL_ACTUATOR_RANGES.items():
@@ -61,15 +64,17 @@ class IdealActuatorParams:
         check_relative("zeta_min", self.zeta_min, 0.0, ("zeta_max", self.zeta_max))
 
 
-def clip_stiffness(zeta_cmd: float, zeta_min: float, zeta_max: float) -> float:
-    """The stiffness one knee's actuator realises (Sec. III): ζ_cmd clipped to
+def clip_stiffness(zeta_cmd: float, zeta_min: float, zeta_max: float,
+                   gain: float = 1.0) -> float:
+    """The stiffness one knee's actuator realises (Sec. III): gain · ζ_cmd clipped to
     [zeta_min, zeta_max]; the float form of :func:`clipped_stiffness`."""
-    return min(max(zeta_cmd, zeta_min), zeta_max)
+    return min(max(gain * zeta_cmd, zeta_min), zeta_max)
 
 
-def clipped_stiffness(zeta_cmd, zeta_min: float, zeta_max: float) -> np.ndarray:
-    """The stiffness the actuator can realise: ζ_cmd clipped to [zeta_min, zeta_max]."""
-    return np.clip(np.asarray(zeta_cmd, dtype=float), zeta_min, zeta_max)
+def clipped_stiffness(zeta_cmd, zeta_min: float, zeta_max: float,
+                      gain: float = 1.0) -> np.ndarray:
+    """The stiffness the actuator can realise: gain · ζ_cmd clipped to [zeta_min, zeta_max]."""
+    return np.clip(gain * np.asarray(zeta_cmd, dtype=float), zeta_min, zeta_max)
 
 
 def spring_energy(zeta, beta_eq, beta):
@@ -137,7 +142,7 @@ class IdealKneeActuator:
     def __init__(self, params: IdealActuatorParams, zeta_cmd, beta_eq_cmd):
         self.params = params
         self._state = np.zeros(STATE_SIZE)
-        self.zeta = clipped_stiffness(zeta_cmd, params.zeta_min, params.zeta_max)
+        self.zeta = clipped_stiffness(zeta_cmd, params.zeta_min, params.zeta_max, params.gain)
         self.beta_eq = beta_eq_cmd
 
     def __deepcopy__(self, memo):
@@ -160,7 +165,7 @@ class IdealKneeActuator:
     def targets(self, zeta_cmd, beta_eq_cmd) -> tuple[np.ndarray, np.ndarray]:
         """Stiffness and equilibrium angle the actuator moves towards for these commands."""
         p = self.params
-        return clipped_stiffness(zeta_cmd, p.zeta_min, p.zeta_max), \
+        return clipped_stiffness(zeta_cmd, p.zeta_min, p.zeta_max, p.gain), \
             np.array(beta_eq_cmd, dtype=float)
 
     def outputs(self, zeta_cmd, beta_eq_cmd) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +215,7 @@ def _knee_step(params: IdealActuatorParams, h: float, zeta_cmd: float, beta_eq_t
     """One knee over one step: its stiffness and equilibrium angle at the end (a jump to the
     targets if ``tau = 0``, else the exact first-order lag) and the energy put into its
     spring."""
-    zeta_target = clip_stiffness(zeta_cmd, params.zeta_min, params.zeta_max)
+    zeta_target = clip_stiffness(zeta_cmd, params.zeta_min, params.zeta_max, params.gain)
     if params.tau == 0.0:
         return zeta_target, beta_eq_target, _jump_energy(zeta_old, beta_eq_old, zeta_target,
                                                          beta_eq_target, beta)

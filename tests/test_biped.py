@@ -448,3 +448,45 @@ def test_last_event_time_is_part_of_the_state():
     sim.restore(snap)
     sim.advance(0.07)
     assert sim.last_event_time == t_land
+
+
+def test_a_push_on_the_hip_is_an_impulse_of_the_whole_body():
+    """BipedSimulator.push (issue 14's biped push): the body's horizontal momentum, summed
+    over the link masses from the kinematics, jumps by the impulse; the generalised momenta
+    of the leg angles do not (the impulse acts at the hip only); the kinetic energy jumps
+    by the impulse's work, P (v⁻ + v⁺)/2 of the hip; positions do not move. In flight
+    (contact off) the centre of mass then moves on at its new speed."""
+    from plant.biped_model import IBE, ITH, IX, NQ, mass_matrix
+    p = BipedParams(contact_enabled=False, b_knee=0.0, b_hip=0.0, d_stop=0.0)
+    s = standing_state(p, 0.3, drop=3.0)
+    s[6:12] = [0.3, 2.0, 1.0, -2.0, 1.5, -1.0]
+    sim = BipedSimulator(p, s, zeta=(300.0, 150.0), beta_eq=(2.7, 2.9), rtol=1e-11,
+                         atol=1e-12)
+
+    def momentum_x(state):
+        total = 0.0
+        for i, m_upper in enumerate((p.m_upper_left, p.m_upper_right)):
+            th, wt = state[ITH + i], state[NQ + ITH + i]
+            ph, wp = th + state[IBE + i] - math.pi, wt + state[NQ + IBE + i]
+            total += m_upper * (state[NQ + IX] + p.upper_com * math.cos(th) * wt)
+            total += p.m_lower * (state[NQ + IX] + p.lam1 * math.cos(th) * wt
+                                  + p.lower_com * math.cos(ph) * wp)
+        return total
+
+    before = sim.hs[1:15].copy()     # H_S .. : q, dq, anchors
+    k_before, v_before = sim.outputs()["E_kin"], sim.outputs()["vx"]
+    sim.push(5.0)
+    after = sim.hs[1:15].copy()
+    assert momentum_x(after) - momentum_x(before) == pytest.approx(5.0, rel=1e-12)
+    generalised = mass_matrix(after, sim.P) @ (after[NQ:2 * NQ] - before[NQ:2 * NQ])
+    assert generalised[0] == pytest.approx(5.0, rel=1e-12)
+    assert np.max(np.abs(generalised[1:])) < 1e-12
+    assert np.array_equal(after[:NQ], before[:NQ])
+    work = 5.0 * 0.5 * (v_before + sim.outputs()["vx"])
+    assert sim.outputs()["E_kin"] - k_before == pytest.approx(work, rel=1e-10)
+    total_mass = p.m_upper_left + p.m_upper_right + 2 * p.m_lower
+    v_com = momentum_x(after) / total_mass
+    sim.advance(0.3)
+    assert momentum_x(sim.hs[1:15]) / total_mass == pytest.approx(v_com, rel=1e-8)
+    with pytest.raises(Exception, match="pin_hip"):
+        BipedSimulator(BipedParams(pin_hip=True), standing_state(BipedParams(), 0.3)).push(1.0)

@@ -55,3 +55,29 @@ def test_cli_writes_the_table_and_its_figure(numba_fmus, tmp_path, capsys):
     assert float(rows[0]["cost_of_transport"]) > 0.0
     assert (tmp_path / "efficiency.png").stat().st_size > 0
     assert "walked" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_the_biped_walks_its_knee_stiffness_and_its_motors_pay_for_it(numba_fmus, tmp_path):
+    """--gait biped at Table I's ζ0 and a softer one: both walk; the electrical energy of
+    each motor sample is at least its mechanical output whenever that is positive (P_el =
+    P_mech + R i², checked on the hip over the measured window), so the electrical cost is
+    above the hip's mechanical one; the window is the last STEPS steps of the walk."""
+    from orchestration.biped_walk import VSA_WALK, WALK_CONTROL, run_biped
+    from orchestration.efficiency import biped_cost_of_transport
+    from controller.components import DEFAULT_BIPED_REFERENCE
+    from controller.references import read_reference_file
+    assert main(["efficiency", "--gait", "biped", "--zeta0", "150", "196.6", "--n-zeta", "2",
+                 "--output", str(tmp_path), "--no-progress", "--workers", "2"]) == 0
+    with open(tmp_path / "efficiency.csv", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    assert [r["outcome"] for r in rows] == ["walked", "walked"]
+    assert all(float(r["cost_of_transport"]) > float(r["cost_of_transport_knees"]) > 0.0
+               for r in rows)
+    result = run_biped(WALK_CONTROL, read_reference_file(DEFAULT_BIPED_REFERENCE), 12.0,
+                       vsa=VSA_WALK)
+    measured = biped_cost_of_transport(result, 15.917, 9.81)
+    d = result.data
+    mech, elec = d["plant.hip_power"], d["plant.hip_power_elec"]
+    assert np.all(elec[mech > 0.0] >= mech[mech > 0.0] - 1e-9)
+    assert measured["hip_energy"] > 0.0 and measured["distance"] > 2.0

@@ -22,6 +22,27 @@ def actuator(tau=0.0, zeta_cmd=(175.0, 175.0), beta_eq_cmd=(BETA0, BETA0), **par
 
 
 # ---------------------------------------------------------------------- model alone
+@pytest.mark.parametrize("tau", [0.0, 0.02])
+def test_a_gain_error_scales_the_command_before_the_clip(tau):
+    """gain 1.2: 1.2 ζ_cmd realised (then clipped), with and without lag; the FMU's
+    component feeds it through alike."""
+    model = actuator(tau=tau, gain=1.2, zeta_min=10.0, zeta_max=900.0,
+                     zeta_cmd=(200.0, 800.0))
+    assert model.zeta.tolist() == pytest.approx([240.0, 900.0])
+    for _ in range(200):
+        model.step(1e-3, (300.0, 5.0), BETA0, BETA0, 0.0)
+    decay = math.exp(-0.2 / tau) if tau else 0.0      # the exact lag toward the target
+    assert model.zeta.tolist() == pytest.approx([360.0 + (240.0 - 360.0) * decay,
+                                                 10.0 + (900.0 - 10.0) * decay], rel=1e-9)
+    from plant.components import KneeActuatorComponent as K
+    component = K()
+    component.set([K.index["gain"], K.index["zeta_cmd_left"]], [0.5, 400.0])
+    component.setup(0.0)
+    component.initialize()
+    assert component.get([K.index["zeta_left"]]) == [pytest.approx(200.0)]
+    with pytest.raises(ParameterError, match="gain"):
+        IdealActuatorParams(gain=0.0)
+
 def test_default_bounds_follow_design():
     params = IdealActuatorParams()
     assert params.zeta_min == pytest.approx(0.01 * params.zeta0)

@@ -3,6 +3,7 @@ import csv
 import json
 import math
 
+import numpy as np
 import pytest
 
 from orchestration.cli import main
@@ -113,6 +114,7 @@ def test_classify_counts_steps_to_the_first_of_the_recovered_run():
     ys, vxs = zip(*([off] * HORIZON_STEPS + [good] * RECOVERY_STEPS))
     assert classify(ys, vxs, y, vx, fell=False) == ("other_gait", HORIZON_STEPS)
     assert classify(ys[:3], vxs[:3], y, vx, fell=True) == ("fell", 3)
+    assert classify([], [], y, vx, fell=False) == ("stopped", 0)    # up, but no step made
 
 
 def test_largest_tolerated_counts_out_from_zero():
@@ -265,3 +267,29 @@ def test_the_stance_angle_phase_walks_through_the_fmus_and_switches_gaits(numba_
     assert result.stop_reason == "stop_time"
     segments = set(result.data["controller.segment"].tolist())
     assert segments == {0, 1, 2}
+
+
+def test_classify_takes_a_target_per_vlo():
+    """The biped's left and right steps differ: each VLO against its stance leg's target."""
+    targets_y, targets_vx = np.array([1.0, 2.0] * 4), np.array([0.5, 0.6] * 4)
+    assert classify(targets_y * 1.005, targets_vx, targets_y, targets_vx,
+                    fell=False)[0] == "recovered"
+    swapped = targets_y[::-1]
+    assert classify(swapped, targets_vx, targets_y, targets_vx, fell=False)[0] == "other_gait"
+
+
+@pytest.mark.slow
+def test_the_biped_walk_is_mapped_through_the_fmus(numba_fmus, tmp_path):
+    """vskwalk biped-walk's walk: its per-leg VLO targets are those of its own settled walk
+    (within 1 %: it recovers from nothing), a small push is recovered from, a large one
+    fells it, and disturbances it is not mapped for are refused naming them."""
+    walk = Walk.of_gait("biped")
+    assert walk.kind == "biped" and walk.target_vx[0] != walk.target_vx[1]
+    cases_ = [{"disturbance": "push", "magnitude": m, "phase": 0.0} for m in (1.0, -20.0)]
+    rows = robustness_map(walk, cases_, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
+                          workers=2)
+    outcomes = {float(r["magnitude"]): (r["outcome"], r["failure"]) for r in rows}
+    assert outcomes[1.0] == ("recovered", "")
+    assert outcomes[-20.0] == ("fell", "fall")
+    assert main(["robustness", "--gait", "biped", "--disturbance", "step", "--output",
+                 str(tmp_path / "x")]) == 2
