@@ -59,7 +59,8 @@ START_RANGES = {"alpha_lo": between(0.0, math.pi, True, True),
                 "theta_lo": between(-math.pi, math.pi, True, True), "c_stance": FINITE}
 
 INPUT_NAMES = ("x", "y", "vx", "vy", "hip_angle", "dhip_angle", "alpha_left", "alpha_right",
-               "c_left", "c_right", "contact_left", "contact_right")
+               "c_left", "c_right", "contact_left", "contact_right", "ground_left",
+               "ground_right")
 _INPUTS = itemgetter(*INPUT_NAMES)   # a mapping's values of INPUT_NAMES, in that order
 
 
@@ -279,11 +280,13 @@ def next_phase(k, state, x, hip_angle, alpha_left, alpha_right, c_left, c_right,
 
 @njit(cache=True)
 def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
-                   alpha_right, c_left, c_right, contact_left, contact_right):
+                   alpha_right, c_left, c_right, contact_left, contact_right, ground_left,
+                   ground_right):
     """One sample of the Sec. VI controller: the phase logic (:func:`next_phase`) on
     ``state``, then the hip torque (ρ (21), min-jerk swing (22)), the swing knee's
     retraction (23) and the S-SLIP law (16–20) on the stance knee(s), written to ``out`` in
-    the order of the BipedControlOutput fields. ``k``: BipedControlParams.kernel_data;
+    the order of the BipedControlOutput fields; the law's feet stand on the ground heights
+    ``ground_*`` (the plant's; 0 on flat ground). ``k``: BipedControlParams.kernel_data;
     ``ref``: the reference's kernel_data (empty: none); ``law``: LawParams.kernel_data."""
     next_phase(k, state, x, hip_angle, alpha_left, alpha_right, c_left, c_right, contact_left,
                contact_right)
@@ -324,9 +327,10 @@ def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle,
     if k[K_STIFFNESS_CONTROL] != 0.0 and (phase == PHASE_SS or phase == PHASE_DS):
         double_support = phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
         c2 = _of_leg(leading, c_left, c_right) if double_support else math.nan
+        g2 = _of_leg(leading, ground_left, ground_right) if double_support else math.nan
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
-            x, y, vx, vy, c_stance, 0.0, c2, 0.0, double_support, s, state[S_S_FOOTFALL],
-            ref, law)   # the biped walks on flat ground
+            x, y, vx, vy, c_stance, _of_leg(stance, ground_left, ground_right), c2, g2,
+            double_support, s, state[S_S_FOOTFALL], ref, law)
         if stance == LEFT:
             u_left = u1
         else:
@@ -371,6 +375,9 @@ class BipedController:
     def __post_init__(self):
         if self.params.stiffness_control and self.reference is None:
             raise ValueError("stiffness control needs a reference")
+        if self.reference is not None and self.reference.angle_phase:
+            raise ValueError("the biped's reference must be on the forward position (its "
+                             "phase is x - c_last); this one is on the stance-leg angle")
         p = self.params
         self._law = p.law()
         self._kernel_params = kernel_vector([
@@ -435,12 +442,14 @@ class BipedController:
         return BipedControlOutput(*values)
 
     def sample_into(self, out: np.ndarray, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
-                    alpha_right, c_left, c_right, contact_left, contact_right) -> np.ndarray:
+                    alpha_right, c_left, c_right, contact_left, contact_right,
+                    ground_left=0.0, ground_right=0.0) -> np.ndarray:
         """:meth:`update_from` writing the outputs into the float vector ``out`` (the
         BipedControlOutput fields in order, integers as floats); returns ``out``."""
         control_sample(self._kernel_params, self._reference_data, self._law.kernel_data,
                        self.state, out, x, y, vx, vy, hip_angle, dhip_angle, alpha_left,
-                       alpha_right, c_left, c_right, bool(contact_left), bool(contact_right))
+                       alpha_right, c_left, c_right, bool(contact_left), bool(contact_right),
+                       ground_left, ground_right)
         return out
 
 

@@ -360,10 +360,14 @@ class BipedControllerComponent(SampledController):
         if not self["stiffness_control"]:
             return None
         try:
-            return (reference_from_json(self["reference"]) if self["reference"] else
-                    read_reference_file(DEFAULT_BIPED_REFERENCE))
+            reference = (reference_from_json(self["reference"]) if self["reference"] else
+                         read_reference_file(DEFAULT_BIPED_REFERENCE))
         except ParameterError as error:
             raise ParameterError(f"parameter reference: {error}") from None
+        if reference.angle_phase:
+            raise ParameterError("parameter reference: angle_phase must be false (the biped "
+                                 "controller's phase is the forward position)")
+        return reference
 
 
 _BIPED_COMMAND_SLOTS = consecutive_slots(BipedControllerComponent,

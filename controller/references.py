@@ -160,15 +160,21 @@ class FourierReference:
         return self.L0 * math.sin(self.alpha0) if self.angle_phase else 0.0
 
     def phase(self, x: float, y: float, c_last: float, g_last: float = 0.0) -> float:
-        """s at hip (x, y), the last footfall at (c_last, g_last): x − c_last, or Y tan φ."""
-        if self.angle_phase:
-            return self.angle_scale * (x - c_last) / (y - g_last)
-        return x - c_last
+        """s at hip (x, y), the last footfall at (c_last, g_last) (:func:`phase_of`)."""
+        return phase_of(x, y, c_last, g_last, self.angle_scale)
 
     def evaluate(self, s: float, s_footfall: float = math.nan):
         """(y*, dy*/dx, d²y*/dx², ẋ*, dẋ*/dx) at phase s (ds/dx = 1), the last footfall at
         phase ``s_footfall``; plain floats (:func:`fourier_values`)."""
         return fourier_values(s, s_footfall, self.kernel_data)
+
+
+def phase_of(x: float, y: float, c_last: float, g_last: float, angle_scale: float) -> float:
+    """The reference phase s at hip (x, y), the last footfall at (c_last, g_last): x − c_last,
+    or with ``angle_scale`` Y > 0 the stance-leg angle's Y tan φ = Y (x − c_last)/(y − g_last)."""
+    if angle_scale:
+        return angle_scale * (x - c_last) / (y - g_last)
+    return x - c_last
 
 
 def kernel_vector(values) -> np.ndarray | tuple:
@@ -285,15 +291,16 @@ def sample_step(gait: NaturalGait, params: SslipParams, n: int = FIT_SAMPLES,
     """(s, y, ẋ) along one step of the natural gait on the SI system ``params``; s the
     forward position from the last footfall or (``angle_phase``) L0 sin α0 · tan φ."""
     si = gait.to_si(params.m, params.lam1, params.lam2, params.g)
+    # the gait's own knees (params.zeta0 may be another gait's: a controller's gait 2 is
+    # fitted on the S-SLIP of its gait 1)
     sim = SslipSimulator(params, si["y0"], si["vx0"], si["vy0"], gait.alpha0,
-                         rtol=1e-11, atol=1e-12)
-    scale = params.L0 * math.sin(gait.alpha0)
+                         zeta=(si["zeta0"], si["zeta0"]), rtol=1e-11, atol=1e-12)
+    scale = params.L0 * math.sin(gait.alpha0) if angle_phase else 0.0
     rows = []
     for t in np.linspace(0.0, si["period"], n, endpoint=False):
         sim.advance(t)
-        c_last = sim.loaded_feet()[-1][1]
-        s = scale * (sim.x - c_last) / sim.y if angle_phase else sim.x - c_last
-        rows.append((s, sim.y, sim.vx))
+        rows.append((phase_of(sim.x, sim.y, sim.loaded_feet()[-1][1], 0.0, scale), sim.y,
+                     sim.vx))
     return np.array(rows).T, si
 
 

@@ -170,7 +170,7 @@ def add_gait_map_args(p: argparse.ArgumentParser):
     p.add_argument("--no-progress", action="store_true")
 
 
-def add_sweep_args(p: argparse.ArgumentParser, timeout: float):
+def add_sweep_args(p: argparse.ArgumentParser, timeout: float | None, timeout_help: str = ""):
     """--scheduler, --workers, --timeout of a sweep (orchestration.sweep)."""
     p.add_argument("--scheduler", type=scheduler_name, default="processes",
                    help="processes (a local pool), local (a Dask LocalCluster) or the address "
@@ -178,7 +178,7 @@ def add_sweep_args(p: argparse.ArgumentParser, timeout: float):
     p.add_argument("--workers", type=whole(COUNT), default=None,
                    help="processes or Dask workers (default: all cores)")
     p.add_argument("--timeout", type=number(TIMEOUT_RANGE), default=timeout,
-                   help="wall seconds a case may take")
+                   help="wall seconds a case may take" + timeout_help)
 
 
 def interrupted(stop, csv_path: Path, what: str) -> int:
@@ -304,15 +304,16 @@ STEP_MAX_RANGE = Range(0.0, 1.0, open_low=True)   # m, a ground step (the leg is
 def add_robustness_args(p: argparse.ArgumentParser):
     from controller.gait_controller import PHASE_ORIGINS
     from controller.references import PAPER_GAITS
-    from .robustness import DISTURBANCES
+    from .robustness import DISTURBANCES, TIMEOUTS
     add_one_gait_args(p, PAPER_GAITS, biped=True)
     p.add_argument("--phase-origin", choices=PHASE_ORIGINS, default=None,
-                   help="where the reference's phase is measured from: the most recent "
-                        "footfall (the controller's default) or the start (forward position)")
+                   help="the reference's phase: the forward position from the most recent "
+                        "footfall (the controller's default) or from the start, or the "
+                        "stance-leg angle")
     p.add_argument("--disturbance", choices=DISTURBANCES, nargs="+", default=None,
                    help="push (impulse x phase), mass, stiffness and/or gain (relative "
                         "changes), step (of the ground before the next foothold); default "
-                        "all (the biped: push and mass)")
+                        "all (the biped: push, mass, stiffness, step)")
     p.add_argument("--push-max", type=number(PUSH_MAX_RANGE), default=40.0,
                    help="largest push impulse (N s); the grid spans -max..max")
     p.add_argument("--n-magnitude", type=whole(COUNT), default=20,
@@ -328,7 +329,9 @@ def add_robustness_args(p: argparse.ArgumentParser):
                    help="largest ground step (m); the grid spans -max (down)..max (up)")
     p.add_argument("--n-step", type=whole(COUNT), default=20,
                    help="ground steps in the grid")
-    add_sweep_args(p, timeout=60.0)
+    add_sweep_args(p, timeout=None, timeout_help=(
+        f" (default {TIMEOUTS['sslip']:g}; the biped {TIMEOUTS['biped']:g}: the first case "
+        f"in a worker compiles its kernels)"))
     p.add_argument("--output", type=Path, default=Path("out/robustness"))
     p.add_argument("--fmu-dir", type=Path, default=None,
                    help="FMU folder (default: the cached build of the current sources)")
@@ -395,6 +398,7 @@ def cmd_robustness(args):
 # --- vskwalk efficiency -------------------------------------------------------------------
 def add_efficiency_args(p: argparse.ArgumentParser):
     from controller.references import PAPER_GAITS
+    from .efficiency import BIPED_EFFICIENCY_TIMEOUT, EFFICIENCY_TIMEOUT
     p.add_argument("--gait", choices=sorted(PAPER_GAITS) + ["biped"], default="slow",
                    help="the speed (Froude number) and angle of attack of this gait; biped: "
                         "vskwalk biped-walk's walk over its knees' zeta0 (--zeta0)")
@@ -405,7 +409,9 @@ def add_efficiency_args(p: argparse.ArgumentParser):
                    metavar=("MIN", "MAX"), help="--gait biped: the knees' base stiffness "
                                                "(N m/rad), > 0")
     p.add_argument("--n-zeta", type=whole(COUNT), default=13)
-    add_sweep_args(p, timeout=120.0)
+    add_sweep_args(p, timeout=None, timeout_help=(
+        f" (default {EFFICIENCY_TIMEOUT:g}; the biped {BIPED_EFFICIENCY_TIMEOUT:g}: the "
+        f"first case in a worker compiles its kernels)"))
     p.add_argument("--output", type=Path, default=Path("out/efficiency"))
     p.add_argument("--fmu-dir", type=Path, default=None,
                    help="FMU folder (default: the cached build of the current sources)")

@@ -141,9 +141,9 @@ class CompiledController:
         if blend_steps < 1:
             raise ValueError(f"blend_steps must be >= 1, got {blend_steps}")
         for ref in references:
-            if ref.v_jump or ref.clamp_phase:
-                raise ValueError(f"reference {ref.name!r}: the S-SLIP loop has no impact term "
-                                 f"or phase clamping")
+            if ref.v_jump or ref.clamp_phase or ref.angle_phase:
+                raise ValueError(f"reference {ref.name!r}: the S-SLIP loop has no impact term, "
+                                 f"phase clamping or stance-leg-angle phase")
         n_coef = max(len(ref.y_coef) for ref in references)
         y_coef = np.zeros((len(references), n_coef))
         v_coef = np.zeros((len(references), n_coef))
@@ -612,6 +612,10 @@ def _initial_state(params: SslipParams, start: Start, zeta) -> np.ndarray:
     hs[kernel.H_C2] = hs[kernel.H_C_LIFTED] = math.nan
     hs[kernel.H_G2] = hs[kernel.H_G_LIFTED] = math.nan
     hs[kernel.H_GROUND] = check_finite("ground", start.ground)
+    if not start.y0 > start.ground + params.L0 * math.sin(start.alpha0):
+        raise ValueError(f"the start is at or below the touch-down height on ground "
+                         f"{start.ground:.6g} m (y0 = {start.y0:.6g} m): it would touch down "
+                         f"at once")
     hs[kernel.H_ALPHA] = hs[kernel.H_ALPHA_NEXT] = check_alpha0(start.alpha0)
     hs[kernel.H_ZETA_L] = check_positive("zeta_left", zeta[0])
     hs[kernel.H_ZETA_R] = check_positive("zeta_right", zeta[1])

@@ -25,8 +25,8 @@ import numpy as np
 
 from controller.biped_controller import OUTPUT_SIZE, control_sample
 from plant._jit import njit
-from plant.biped import (O_ALPHA, O_BETA, O_C, O_CONTACT, O_DBETA, O_DHIP_ANGLE, O_HIP_ANGLE,
-                         O_PHASE, O_VX, O_VY, O_X, O_Y, integrate_with_outputs)
+from plant.biped import (O_ALPHA, O_BETA, O_C, O_CONTACT, O_DBETA, O_DHIP_ANGLE, O_GROUND,
+                         O_HIP_ANGLE, O_PHASE, O_VX, O_VY, O_X, O_Y, integrate_with_outputs)
 from plant.biped_model import H_U, U_BEQ, U_TAU, U_ZETA
 from plant.codes import PHASE_FALLEN
 from plant.vsa import STEP_OUTPUTS, _advance_knees_with_outputs
@@ -49,7 +49,8 @@ def _walk(k, ref, law, cs, hs, P, rtol, atol, max_step, work, plant, vsa_constan
         control_sample(k, ref, law, cs, commands, plant[O_X], plant[O_Y], plant[O_VX],
                        plant[O_VY], plant[O_HIP_ANGLE], plant[O_DHIP_ANGLE], plant[O_ALPHA],
                        plant[O_ALPHA + 1], plant[O_C], plant[O_C + 1],
-                       plant[O_CONTACT] != 0.0, plant[O_CONTACT + 1] != 0.0)
+                       plant[O_CONTACT] != 0.0, plant[O_CONTACT + 1] != 0.0, plant[O_GROUND],
+                       plant[O_GROUND + 1])
         _advance_knees_with_outputs(vsa_constants, vsa_state, h, substeps, commands[0],
                                     commands[1], commands[2], commands[3], plant[O_BETA],
                                     plant[O_BETA + 1], plant[O_DBETA], plant[O_DBETA + 1],

@@ -267,7 +267,12 @@ def run_continuous(params: SslipParams, y0: float, vx0: float, vy0: float, alpha
     output_step = check_positive("output_step", output_step)
     sim = SslipSimulator(params, y0, vx0, vy0, alpha0, x0=x0, stance_leg=stance_leg,
                          rtol=rtol, atol=atol)
-    sim.set_ground(ground)
+    if controller is not None and controller.phase_origin != "footfall":
+        raise ValueError(f"the continuous-time loop runs the phase from the last footfall; "
+                         f"the controller's phase_origin is {controller.phase_origin!r}")
+    if sim.set_ground(ground):
+        raise ValueError(f"the start is at or below the touch-down height on ground "
+                         f"{ground:.6g} m (y0 = {y0:.6g} m): it would touch down at once")
     controller = copy.deepcopy(controller)
     if zeta_bounds is None:
         zeta_bounds = (controller.law.lower, controller.law.upper) if controller else (0.0, math.inf)

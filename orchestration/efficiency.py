@@ -145,11 +145,12 @@ def biped_efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
         passive = run_biped(dataclasses.replace(PASSIVE_CONTROL, zeta0=zeta0), None,
                             params=params, fmu_dir=fmu_dir, backend="fmi",
                             stop_time=PASSIVE_STOP, progress=deadline)
-        reference, _ = passive_reference(passive)
     except CosimError as error:
         if isinstance(error.__cause__, CaseTimeout):
             return {"outcome": "timeout"}
         raise
+    try:
+        reference, _ = passive_reference(passive)
     except (IndexError, ValueError):   # the passive walk made no full step to fit
         return {"outcome": "no_reference"}
     try:
@@ -162,8 +163,7 @@ def biped_efficiency_case(case: dict, shared: dict, timeout: float) -> dict:
         raise
     if result.stop_reason != "stop_time":
         return {"outcome": "fell"}
-    m_total = params.m_upper_left + params.m_upper_right + 2 * params.m_lower
-    measured = biped_cost_of_transport(result, m_total, params.g)
+    measured = biped_cost_of_transport(result, params.m_total, params.g)
     return {"outcome": "walked", **measured} if measured else {"outcome": "too_few_steps"}
 
 
@@ -171,8 +171,9 @@ BIPED_EFFICIENCY = Sweep(biped_efficiency_case, BIPED_KEYS, BIPED_FIELDS)
 
 
 def biped_efficiency_map(zeta0s, csv_path, shared: dict, scheduler: str = "processes",
-                         workers=None, timeout: float = 120.0,
+                         workers=None, timeout: float | None = None,
                          progress: bool = False) -> list[dict]:
+    timeout = BIPED_EFFICIENCY_TIMEOUT if timeout is None else timeout
     cases = [{"zeta0": float(z)} for z in zeta0s]
     return run_sweep(BIPED_EFFICIENCY, cases, csv_path, shared, scheduler=scheduler,
                      workers=workers, timeout=timeout, progress=progress,
@@ -199,9 +200,14 @@ def plot_biped_efficiency(rows: list[dict], path) -> None:
     plt.close(fig)
 
 
+EFFICIENCY_TIMEOUT, BIPED_EFFICIENCY_TIMEOUT = 120.0, 600.0   # s per case by default
+
+
 def efficiency_map(gait: str, zetas, csv_path, shared: dict, scheduler: str = "processes",
-                   workers=None, timeout: float = 120.0, progress: bool = False) -> list[dict]:
+                   workers=None, timeout: float | None = None,
+                   progress: bool = False) -> list[dict]:
     Gait.of(gait)     # a gait of Sec. IV, or a ValueError naming them
+    timeout = EFFICIENCY_TIMEOUT if timeout is None else timeout
     cases = [{"zeta_ref": float(z)} for z in zetas]
     return run_sweep(EFFICIENCY, cases, csv_path, {**shared, "gait": gait},
                      scheduler=scheduler, workers=workers, timeout=timeout, progress=progress,

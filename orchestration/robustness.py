@@ -44,6 +44,7 @@ import time
 import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -66,6 +67,10 @@ PUSH_STEP = 2            # the push acts in the step after the gait's 2nd VLO
 STEP = 1e-3              # s, the communication step (the gait-switch system's)
 HORIZON_MARGIN = 1.3     # run time over HORIZON_STEPS nominal periods: room for slower gaits
 VLO_CLEARANCE = 1e-6     # s: a VLO located at the push itself (phase 0) is not a step after it
+BIPED = "biped"          # the name of the biped walk among the gaits a map takes
+STOP_PERIODS = 2.0       # periods without a VLO before the run's end: a walk that stopped
+TIMEOUTS = {"sslip": 60.0, BIPED: 600.0}   # s per case by default (by Walk.kind): the first
+                         # biped case in a fresh worker compiles the biped's kernels
 
 
 class CaseTimeout(Exception):
@@ -121,8 +126,7 @@ def gait_system(gait: Gait):
     return system
 
 
-BIPED = "biped"          # the name of the biped walk among the gaits a map takes
-BIPED_DISTURBANCES = ("push", "mass")
+BIPED_DISTURBANCES = ("push", "mass", "stiffness", "step")
 BIPED_TARGET_VLOS = 10   # VLOs per leg of the undisturbed walk averaged for its targets
 BIPED_SETTLE = 20.0      # s of undisturbed walk before those (it has settled by then)
 
@@ -175,11 +179,9 @@ class Walk:
         for leg in (0, 1):
             mine = settled[settled["stance"] == leg][:BIPED_TARGET_VLOS]
             targets.append((float(np.mean(mine["y"])), float(np.mean(mine["vx"]))))
-        params = BipedParams()
         return cls("biped walk", system.to_dict(), (targets[0][0], targets[1][0]),
                    (targets[0][1], targets[1][1]), float(np.mean(np.diff(settled["time"]))),
-                   params.m_upper_left + params.m_upper_right + 2 * params.m_lower,
-                   WALK_CONTROL.zeta0, kind=BIPED)
+                   BipedParams().m_total, WALK_CONTROL.zeta0, kind=BIPED)
 
     @classmethod
     def of_system(cls, system, name: str | None = None) -> "Walk":
@@ -238,9 +240,32 @@ def _parameters(component_class, component) -> dict:
             **component.parameters}
 
 
+def _check_the_controller_sees_the_ground(system, name: str) -> None:
+    """A step needs the plant's ground heights connected to the controller (unconnected,
+    its inputs stay 0 and the law measures heights above the old ground)."""
+    wired = {(c.source, c.target) for c in system.connections}
+    missing = [f"plant.{v} -> controller.{v}" for v in ("ground_left", "ground_right")
+               if (f"plant.{v}", f"controller.{v}") not in wired]
+    if missing:
+        raise ValueError(f"system {name!r}: the step disturbance needs the connections "
+                         f"{', '.join(missing)}")
+
+
+class NominalVlo(NamedTuple):
+    """The undisturbed walk's VLO at which disturbances start: its time and hip position."""
+
+    time: float
+    x: float
+
+
+BIPED_STEP_EDGE = 0.1    # m ahead of the hip at that VLO: the biped's ground step (its swing
+                         # foot passes over it in mid-swing, the stance foot stays behind)
+
+
 def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: float,
-                     push_vlo_time: float):
+                     vlo: NominalVlo):
     """``walk``'s system with one disturbance; returns (system, time it starts)."""
+    push_vlo_time = vlo.time
     system = system_from_dict(walk.system, source=walk.name)
     if walk.kind == BIPED and disturbance not in BIPED_DISTURBANCES:
         raise ValueError(f"the biped walk is mapped for {list(BIPED_DISTURBANCES)}, not "
@@ -252,6 +277,12 @@ def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: floa
         system.component("plant").parameters.update({"push_time": start,
                                                      "push_impulse": float(magnitude)})
         return system, start
+    if disturbance == "step":
+        _check_the_controller_sees_the_ground(system, walk.name)
+    if disturbance == "step" and walk.kind == BIPED:
+        system.component("plant").parameters.update({"ground_step_x": vlo.x + BIPED_STEP_EDGE,
+                                                     "ground_step_height": float(magnitude)})
+        return system, push_vlo_time
     if disturbance == "step":
         system.component("plant").parameters.update({"ground_step_time": push_vlo_time,
                                                      "ground_step_height": float(magnitude)})
@@ -270,6 +301,8 @@ def disturbed_system(walk: Walk, disturbance: str, magnitude: float, phase: floa
         system.component("plant").parameters["m"] = walk.m * (1.0 + magnitude)
     elif disturbance == "stiffness":
         system.component("controller").parameters["zeta0"] = walk.zeta0 * (1.0 + magnitude)
+        if walk.kind == BIPED:    # the plant's stiffness bounds [0, zeta0 + 1000] with it
+            system.component("plant").parameters["zeta0"] = walk.zeta0 * (1.0 + magnitude)
     elif disturbance == "gain":
         names = [c.name for c in system.components]
         if "actuator" not in names:
@@ -316,8 +349,8 @@ VLO_DTYPE = [("time", float), ("stance", int), ("y", float), ("vx", float)]
 
 def biped_vlo_states(result) -> np.ndarray:
     """:func:`vlo_states` of a biped run: the VLOs of orchestration.biped_analysis (the hip
-    over the stance foot in single support, on the recorded points), y and ẋ interpolated
-    there (flat ground)."""
+    over the stance foot in single support, on the recorded points), y above the stance
+    foot's ground and ẋ interpolated there."""
     from plant.codes import LEGS
 
     from .biped_analysis import vlo_times
@@ -326,13 +359,13 @@ def biped_vlo_states(result) -> np.ndarray:
     out = np.empty(len(times), dtype=VLO_DTYPE)
     out["time"] = [t for t, _ in times]
     out["stance"] = [LEGS.index(label.removeprefix("vlo_")) for _, label in times]
-    out["y"] = np.interp(out["time"], data["time"], data["plant.y"])
+    out["y"] = np.interp(out["time"], data["time"], height_above_stance_foot(data))
     out["vx"] = np.interp(out["time"], data["time"], data["plant.vx"])
     return out
 
 
-def push_vlo_time(walk: Walk, fmu_dir) -> float:
-    """Time of the undisturbed walk's PUSH_STEP-th VLO (computed once per process)."""
+def nominal_vlo(walk: Walk, fmu_dir) -> NominalVlo:
+    """The undisturbed walk's PUSH_STEP-th VLO (computed once per process)."""
     key = (json.dumps(walk.system, sort_keys=True), str(fmu_dir))
     if key not in _NOMINAL:
         result = run(system_from_dict(walk.system, source=walk.name), fmu_dir,
@@ -341,7 +374,9 @@ def push_vlo_time(walk: Walk, fmu_dir) -> float:
         if len(times) < PUSH_STEP:
             raise RuntimeError(f"the undisturbed walk {walk.name!r} made {len(times)} VLOs "
                                f"in {PUSH_STEP + 0.5} periods ({result.stop_description()})")
-        _NOMINAL[key] = times[PUSH_STEP - 1]
+        t = times[PUSH_STEP - 1]
+        _NOMINAL[key] = NominalVlo(t, float(np.interp(t, result.data["time"],
+                                                      result.data["plant.x"])))
     return _NOMINAL[key]
 
 
@@ -351,9 +386,8 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     started = time.monotonic()
     fmu_dir = fmu_folder(shared)
     walk = shared["walk"]
-    t_vlo = push_vlo_time(walk, fmu_dir)
     system, start = disturbed_system(walk, case["disturbance"], float(case["magnitude"]),
-                                     float(case["phase"]), t_vlo)
+                                     float(case["phase"]), nominal_vlo(walk, fmu_dir))
     stop_time = start + (HORIZON_STEPS + 1.5) * walk.period * HORIZON_MARGIN
     remaining = timeout - (time.monotonic() - started)
     try:
@@ -371,6 +405,9 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     vlo = vlo[vlo["time"] > start + VLO_CLEARANCE]
     outcome, steps = classify(vlo["y"], vlo["vx"], np.take(walk.target_y, vlo["stance"]),
                               np.take(walk.target_vx, vlo["stance"]), fell)
+    last_step_end = result.data["time"][-1] - STOP_PERIODS * walk.period
+    if outcome == "other_gait" and vlo["time"][-1] < last_step_end:
+        outcome = "stopped"      # it stepped a little, then stood
     # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
     failure = ("fall" if walk.kind == BIPED else
                result.stop_description().rsplit(": ", 1)[-1]) if fell else ""
@@ -403,9 +440,11 @@ def cases(disturbances, push_magnitudes, phases, changes, steps=()) -> list[dict
 
 
 def robustness_map(walk: Walk, cases_: list[dict], csv_path, shared: dict,
-                   scheduler: str = "processes", workers=None, timeout: float = 60.0,
+                   scheduler: str = "processes", workers=None, timeout: float | None = None,
                    progress: bool = False) -> list[dict]:
-    """Run ``cases_`` for ``walk`` (see :func:`robustness_case`) into ``csv_path``."""
+    """Run ``cases_`` for ``walk`` (see :func:`robustness_case`) into ``csv_path``; each
+    case gets ``timeout`` s (default TIMEOUTS of the walk's kind)."""
+    timeout = TIMEOUTS[walk.kind] if timeout is None else timeout
     return run_sweep(ROBUSTNESS, cases_, csv_path, {**shared, "walk": walk},
                      scheduler=scheduler, workers=workers, timeout=timeout,
                      progress=progress, settings={"sweep": "robustness", **walk.settings()})

@@ -88,7 +88,7 @@ _OUTPUT_SPEC = (
     ("hip_voltage", "real", False), ("hip_power_elec", "real", False),
     ("knee_torque", "real", True), ("zeta", "real", True), ("beta_eq", "real", True),
     ("hip_torque_cmd", "real", False), ("ev_touchdown", "real", False),
-    ("ev_liftoff", "real", False), ("event_time", "real", False),
+    ("ev_liftoff", "real", False), ("event_time", "real", False), ("ground", "real", True),
 )
 OUTPUTS = tuple((f"{name}_{side}" if per_leg else name, kind)
                 for name, kind, per_leg in _OUTPUT_SPEC
@@ -99,7 +99,7 @@ _FIRST = np.cumsum([0] + [2 if per_leg else 1 for *_, per_leg in _OUTPUT_SPEC]).
  O_ALPHA, O_L, O_C, O_FOOT_Y, O_CONTACT, O_FN, O_FT, O_STICK, O_PHASE, O_STANCE, O_LEADING,
  O_E_KIN, O_E_GRAV, O_E_SPRING, O_E_CONTACT, O_E_TOTAL, O_HIP_TORQUE, O_HIP_POWER,
  O_HIP_CURRENT, O_HIP_VOLTAGE, O_HIP_POWER_ELEC, O_KNEE_TORQUE, O_ZETA, O_BETA_EQ,
- O_HIP_TORQUE_CMD, O_EV_TOUCHDOWN, O_EV_LIFTOFF, O_EVENT_TIME) = _FIRST[:-1]
+ O_HIP_TORQUE_CMD, O_EV_TOUCHDOWN, O_EV_LIFTOFF, O_EVENT_TIME, O_GROUND) = _FIRST[:-1]
 N_OUTPUTS = len(OUTPUTS)
 _NAMES = tuple(name for name, _ in OUTPUTS)
 _BOOLEANS = tuple(name for name, kind in OUTPUTS if kind == "boolean")
@@ -139,6 +139,7 @@ def fill_outputs(hs, P, out, work):
         out[O_L + i] = math.hypot(x - xf, y - yf)      # virtual-leg length, eq. (3)
         out[O_C + i] = xf
         out[O_FOOT_Y + i] = yf
+        out[O_GROUND + i] = bm.ground_height(xf, P)
         out[O_CONTACT + i] = 1.0 if D[D_GAP + i] <= 0.0 else 0.0
         out[O_FN + i] = D[D_FN + i]
         out[O_FT + i] = D[D_FT + i]
@@ -149,7 +150,7 @@ def fill_outputs(hs, P, out, work):
     # in contact where the contact function is <= 0 (the normal force >= 0): exactly where
     # the event indicators below have crossed, so a located touch-down is seen at its point
     loaded_l, loaded_r = D[D_GAP] <= 0.0, D[D_GAP + 1] <= 0.0
-    if y < P[P_YFALL]:
+    if y - bm.ground_height(x, P) < P[P_YFALL]:     # the hip's height above its ground
         phase = PHASE_FALLEN
     elif loaded_l and loaded_r:
         phase = PHASE_DS
@@ -161,8 +162,9 @@ def fill_outputs(hs, P, out, work):
         stance = LEFT if loaded_l else RIGHT
     elif phase == PHASE_DS:
         stance = LEFT if D[D_XF] <= D[D_XF + 1] else RIGHT
-    else:
-        stance = LEFT if D[D_YF] <= D[D_YF + 1] else RIGHT
+    else:   # the foot nearer its ground
+        stance = LEFT if (D[D_YF] - bm.ground_height(D[D_XF], P)
+                          <= D[D_YF + 1] - bm.ground_height(D[D_XF + 1], P)) else RIGHT
     out[O_PHASE] = phase
     out[O_STANCE] = stance
     out[O_LEADING] = 1 - stance if phase == PHASE_DS else -1

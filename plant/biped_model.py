@@ -40,7 +40,7 @@ from .contact import (
     stick_spring,
 )
 from .dc_motor import MOTOR_SIZE, DcMotorParams, motor_output
-from .component import NON_NEGATIVE, POSITIVE, between
+from .component import FINITE, NON_NEGATIVE, POSITIVE, between
 from .params import G_EARTH, ParameterError, check_relative
 
 NQ = 6
@@ -54,7 +54,7 @@ U_ZETA, U_BEQ, U_TAU = 0, 2, 4
 (P_M1L, P_M1R, P_M2, P_LAM1, P_LAM2, P_C1, P_C2, P_J1L, P_J1R, P_J2, P_G,
  P_BMIN, P_BMAX, P_KSTOP, P_DSTOP, P_BKNEE, P_BHIP, P_JM,
  P_CK, P_CN, P_CALPHA, P_CMU, P_CMUV, P_CKT, P_CBT,
- P_YFALL, P_CONTACT, P_PIN, P_MOTOR) = range(29)
+ P_YFALL, P_CONTACT, P_PIN, P_GROUND_X, P_GROUND_H, P_MOTOR) = range(31)
 P_SIZE = P_MOTOR + MOTOR_SIZE
 
 # diagnostics layout (kernels ``dynamics`` and ``evaluate``; the energies only by ``evaluate``)
@@ -83,7 +83,7 @@ BIPED_RANGES = {
     "zeta0": POSITIVE, "beta0": KNEE_ANGLE_RANGE, "beta_min": KNEE_ANGLE_RANGE,
     "beta_max": between(0.0, 2.0 * math.pi, open_low=True),
     "k_stop": POSITIVE, "d_stop": NON_NEGATIVE, "b_knee": NON_NEGATIVE, "b_hip": NON_NEGATIVE,
-    "y_fall": POSITIVE}
+    "y_fall": POSITIVE, "ground_step_x": FINITE, "ground_step_height": FINITE}
 # the inertias (given, or derived from the masses) about the COMs
 INERTIA_RANGES = {"J_upper_left": NON_NEGATIVE, "J_upper_right": NON_NEGATIVE,
                   "J_lower": NON_NEGATIVE}
@@ -130,6 +130,10 @@ class BipedParams:
     b_knee: float = 2.5                       # N m s/rad viscous knee friction (docs/biped.md)
     b_hip: float = 0.05                       # N m s/rad viscous hip friction
     y_fall: float = 0.6                       # m, hip below: phase 4 (fallen)
+    # beyond the paper: the ground is ground_step_height higher for x >= ground_step_x (a
+    # height map under the feet: no riser; 0, the paper's flat ground)
+    ground_step_x: float = 0.0
+    ground_step_height: float = 0.0
     contact: ContactParams = field(default_factory=ContactParams)
     motor: DcMotorParams = field(default_factory=DcMotorParams)
     contact_enabled: bool = True
@@ -174,7 +178,8 @@ class BipedParams:
                 self.J_lower, self.g, self.beta_min, self.beta_max, self.k_stop, self.d_stop,
                 self.b_knee, self.b_hip, self.motor.reflected_inertia,
                 c.k, c.n, c.alpha, c.mu, c.mu_v, c.k_t, c.b_t, self.y_fall,
-                1.0 if self.contact_enabled else 0.0, 1.0 if self.pin_hip else 0.0]
+                1.0 if self.contact_enabled else 0.0, 1.0 if self.pin_hip else 0.0,
+                self.ground_step_x, self.ground_step_height]
         return np.concatenate([np.array(head, dtype=np.float64), self.motor.array()])
 
 
@@ -267,12 +272,19 @@ def foot_kinematics(s, P, i):
     return _foot_point(s, P, i, math.cos(th), math.sin(th), math.cos(ph), math.sin(ph))
 
 
+@njit(cache=True, inline="always")
+def ground_height(xf, P):
+    """Height of the ground under a foot at x = xf: the step's above ground_step_x."""
+    h = P[P_GROUND_H]
+    return h if h != 0.0 and xf >= P[P_GROUND_X] else 0.0
+
+
 @njit(cache=True)
 def contact_gaps(s, P, g):
     """g[i] = contact function of foot i (plant.contact.contact_gap, < 0 exactly when F_n > 0)."""
     for i in range(2):
-        _, yf, _, vyf = foot_kinematics(s, P, i)
-        g[i] = contact_gap(-yf, -vyf, P[P_CALPHA])
+        xf, yf, _, vyf = foot_kinematics(s, P, i)
+        g[i] = contact_gap(ground_height(xf, P) - yf, -vyf, P[P_CALPHA])
 
 
 @njit(cache=True)
@@ -333,10 +345,11 @@ def dynamics(s, P, u, ds, D, M, Q):
         D[D_XF + i], D[D_YF + i], D[D_VXF + i], D[D_VYF + i] = xf, yf, vxf, vyf
         fn = 0.0
         if contact:
-            fn = hunt_crossley(-yf, -vyf, P[P_CK], P[P_CN], P[P_CALPHA])
+            sink = ground_height(xf, P) - yf
+            fn = hunt_crossley(sink, -vyf, P[P_CK], P[P_CN], P[P_CALPHA])
             ft, dz, stick = stick_spring(s[IZ + i], vxf, fn, P[P_CMU], P[P_CMUV], P[P_CKT],
                                          P[P_CBT])
-            D[D_GAP + i] = contact_gap(-yf, -vyf, P[P_CALPHA])
+            D[D_GAP + i] = contact_gap(sink, -vyf, P[P_CALPHA])
         else:
             ft, dz, stick = 0.0, -P[P_CKT] * s[IZ + i] / P[P_CBT], False
             D[D_GAP + i] = yf
@@ -406,7 +419,8 @@ def evaluate(s, P, u, ds, D, M, Q):
     e_contact = 0.0
     if P[P_CONTACT] != 0.0:
         for i in range(2):
-            e_contact += contact_potential(-D[D_YF + i], P[P_CK], P[P_CN])
+            e_contact += contact_potential(ground_height(D[D_XF + i], P) - D[D_YF + i],
+                                           P[P_CK], P[P_CN])
             e_contact += 0.5 * P[P_CKT] * s[IZ + i] ** 2
     D[D_ECONTACT] = e_contact
 

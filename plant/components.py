@@ -58,13 +58,13 @@ def advance_through_disturbances(sim, t_end: float, disturbances, running) -> li
     """Advance ``sim`` to t_end, stopping at each disturbance time inside (sim.t, t_end] to
     apply it. By the simulator's own clock, which is part of its state: a rollback repeats
     a disturbance and grid round-off cannot apply one twice. Returns the events the
-    simulator reports (none for one whose advance returns None)."""
+    simulator reports, with those a disturbance causes (none for one that returns None)."""
     events = []
     for at, disturb in disturbances:
         if sim.t < at <= t_end and running():
             events += sim.advance(at) or []
             if running():
-                disturb()
+                events += disturb() or []
     if running():
         events += sim.advance(t_end) or []
     return events
@@ -520,6 +520,11 @@ BIPED_PARAMETERS = [  # (name, unit, default, description, where)
     ("b_knee", "N.m.s/rad", _P.b_knee, "viscous knee friction", "p"),
     ("b_hip", "N.m.s/rad", _P.b_hip, "viscous hip friction", "p"),
     ("y_fall", "m", _P.y_fall, "hip height below which the robot has fallen", "p"),
+    ("ground_step_x", "m", _P.ground_step_x, "where the ground steps (with ground_step_height)",
+     "p"),
+    ("ground_step_height", "m", _P.ground_step_height, "height of the ground from "
+     "ground_step_x on, up > 0 or down < 0 (a height map under the feet, no riser); 0: flat",
+     "p"),
     ("contact_k", "1", _C.k, "Hunt-Crossley stiffness k (N/m^n)", "c"),
     ("contact_n", "1", _C.n, "Hunt-Crossley exponent n", "c"),
     ("contact_alpha", "s/m", _C.alpha, "Hunt-Crossley damping, lambda = 1.5 alpha k", "c"),
@@ -583,7 +588,7 @@ def _biped_parameter_values(params: BipedParams) -> dict:
 
 BIPED_UNITS = {"x": "m", "y": "m", "vx": "m/s", "vy": "m/s", "hip_angle": "rad",
                "dhip_angle": "rad/s", "c_": "m", "foot_y_": "m", "L_": "m", "Fn_": "N",
-               "Ft_": "N", "E_": "J", "hip_torque": "N.m", "hip_power": "W",
+               "Ft_": "N", "E_": "J", "hip_torque": "N.m", "hip_power": "W", "ground_": "m",
                "hip_current": "A", "hip_voltage": "V", "knee_torque_": "N.m",
                "zeta_": "N.m/rad", "ev_": "m", "theta_": "rad", "beta": "rad",
                "alpha_": "rad", "dtheta_": "rad/s", "dbeta_": "rad/s", "event_time": "s"}
@@ -615,6 +620,7 @@ BIPED_DESCRIPTIONS = {
              "(S-SLIP convention)",
     "L": "length of the {leg} virtual leg, hip to foot (eq. (3))",
     "c": "forward position of the {leg} foot", "foot_y": "height of the {leg} foot",
+    "ground": "height of the ground under the {leg} foot (0 on flat ground)",
     "contact": "the {leg} foot is in contact (its contact function <= 0)",
     "Fn": "normal (Hunt-Crossley) contact force on the {leg} foot",
     "Ft": "tangential (friction) contact force on the {leg} foot",

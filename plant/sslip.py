@@ -118,11 +118,15 @@ class SslipSimulator:
         if self.running and not self.hs[k.H_VX] > 0.0:
             k.fail(self.hs, k.EV_BACKWARDS)
 
-    def set_ground(self, height: float):
+    def set_ground(self, height: float) -> list[Event]:
         """The ground ahead is at ``height`` (m) from now on: every later touch-down lands on
         it, the feet on the ground stay where they are (a step up or down before the next
-        foothold; ``plant.sslip_kernel.set_ground``)."""
-        k.set_ground(self.hs, self.P, check_finite("height", height))
+        foothold; ``plant.sslip_kernel.set_ground``). Returns the touch-down (or its failure)
+        it causes at once, as an Event list like :meth:`advance`'s."""
+        code = k.set_ground(self.hs, self.P, check_finite("height", height))
+        if code == k.EV_NONE:
+            return []
+        return [Event(self.t, k.EVENT_NAMES[code], self.state_tuple())]
 
     # --- running ------------------------------------------------------------------------
     def advance(self, t_end: float, stop_after_vlo: bool = False,

@@ -351,11 +351,16 @@ def set_ground(hs, P, height):
     """The ground ahead is at ``height`` from now on: every later touch-down lands on it
     (a step up or down between the feet on the ground and the next foothold). A hip left
     at or below the new touch-down height while descending in single support touches down
-    at once, as after a lift-off (rising, it does at the top of its arc: EV_APEX)."""
+    at once, as after a lift-off (rising, it does at the top of its arc: EV_APEX). Returns
+    the event that caused (EV_TOUCHDOWN, or the failure of that touch-down), EV_NONE if
+    none."""
     hs[H_GROUND] = height
     if (int(hs[H_PHASE]) == PHASE_SS and below_touchdown_height(hs, P)
             and hs[H_VY] <= 0.0):
         touch_down(hs, P)
+        code = int(hs[H_OUTCOME])
+        return code if code != EV_NONE else EV_TOUCHDOWN
+    return EV_NONE
 
 
 @njit(cache=True)

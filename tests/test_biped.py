@@ -490,3 +490,28 @@ def test_a_push_on_the_hip_is_an_impulse_of_the_whole_body():
     assert momentum_x(sim.hs[1:15]) / total_mass == pytest.approx(v_com, rel=1e-8)
     with pytest.raises(Exception, match="pin_hip"):
         BipedSimulator(BipedParams(pin_hip=True), standing_state(BipedParams(), 0.3)).push(1.0)
+
+
+def test_a_raised_ground_is_flat_ground_shifted():
+    """The ground step (beyond the paper): with the whole ground raised by 0.1 m (the edge
+    far behind) and the robot dropped onto it from 0.1 m higher, the motion is the flat
+    drop's shifted by 0.1 m (the contact sees only the height above its ground), and the
+    ground heights are outputs; with the edge between the feet, each foot stands on its own
+    ground."""
+    flat_p = BipedParams()
+    raised_p = BipedParams(ground_step_x=-10.0, ground_step_height=0.1)
+    s = standing_state(flat_p, feet_apart=0.3, drop=0.02)
+    lifted = s.copy()
+    lifted[1] += 0.1
+    flat = BipedSimulator(flat_p, s, zeta=(ZETA0, ZETA0))
+    raised = BipedSimulator(raised_p, lifted, zeta=(ZETA0, ZETA0))
+    for k in range(1, 301):
+        flat.advance(k * 1e-3)
+        raised.advance(k * 1e-3)
+    assert raised.outputs()["y"] - 0.1 == pytest.approx(flat.outputs()["y"], abs=1e-9)
+    assert raised.outputs()["Fn_left"] == pytest.approx(flat.outputs()["Fn_left"], rel=1e-6)
+    assert (raised.outputs()["ground_left"], flat.outputs()["ground_left"]) == (0.1, 0.0)
+    edge = BipedParams(ground_step_x=0.0, ground_step_height=-0.05)   # left foot behind it
+    o = BipedSimulator(edge, s, zeta=(ZETA0, ZETA0)).outputs()
+    assert (o["c_left"] < 0.0 < o["c_right"]) and (o["ground_left"], o["ground_right"]) == (
+        0.0, -0.05)

@@ -72,7 +72,7 @@ def sensors(alpha_l=90 * DEG, alpha_r=90 * DEG, cl=True, cr=False, hip=0.0, x=0.
             c_l=0.0, c_r=0.3):
     return {"x": x, "y": 0.98, "vx": 0.7, "vy": 0.0, "hip_angle": hip, "dhip_angle": 0.0,
             "alpha_left": alpha_l, "alpha_right": alpha_r, "c_left": c_l, "c_right": c_r,
-            "contact_left": cl, "contact_right": cr}
+            "contact_left": cl, "contact_right": cr, "ground_left": 0.0, "ground_right": 0.0}
 
 
 def passive():
@@ -251,7 +251,8 @@ def _synthetic_walk(steps=4, step=0.45, per_step=30):
                          "dhip_angle": 1.6 * math.cos(4.0 * x), "alpha_left": alpha[LEFT],
                          "alpha_right": alpha[RIGHT], "c_left": feet[LEFT],
                          "c_right": feet[RIGHT], "contact_left": contact[LEFT],
-                         "contact_right": contact[RIGHT]})
+                         "contact_right": contact[RIGHT], "ground_left": 0.0,
+                         "ground_right": 0.0})
     return walk
 
 

@@ -593,3 +593,14 @@ def test_the_controller_refuses_a_reference_of_another_phase(paper_params):
     controller = StiffnessController(law, GaitSchedule([angle], []), phase_origin="stance_angle")
     out = controller.update(0.0, 0.0, 0.0, 0.0, 1, 0, [0.0])
     assert (out.u_left, out.u_right, out.regime) == (0.0, 0.0, 0)
+
+
+def test_a_gaits_reference_does_not_depend_on_the_s_slip_it_is_fitted_on():
+    """A controller fits its gait 2 on the S-SLIP of its gait 1 (SslipParams from gait 1's
+    ζ̃): the fit must simulate gait 2 with its own knees, so that the reference (and the
+    per-process cache, whose key has no ζ0) is the same whichever gait 1 came first."""
+    from plant.params import SslipParams
+    own = SslipParams.from_normalised(FAST_GAIT.zeta_n, FAST_GAIT.beta0)
+    other = SslipParams.from_normalised(0.20, FAST_GAIT.beta0)
+    a, b = reference_for(FAST_GAIT, own), reference_for(FAST_GAIT, other)
+    assert np.array_equal(a.y_coef, b.y_coef) and np.array_equal(a.v_coef, b.v_coef)

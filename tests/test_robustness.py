@@ -247,6 +247,7 @@ def test_the_phase_from_the_start_is_refused_where_it_is_undefined(tmp_path):
         ControlledGait.of_system(load_system(path))
 
 
+@pytest.mark.slow
 def test_the_stance_angle_phase_walks_through_the_fmus_and_switches_gaits(numba_fmus,
                                                                           tmp_path):
     """phase_origin 2 (the stance-leg angle): the slow gait recovers from a push and a step
@@ -285,11 +286,53 @@ def test_the_biped_walk_is_mapped_through_the_fmus(numba_fmus, tmp_path):
     fells it, and disturbances it is not mapped for are refused naming them."""
     walk = Walk.of_gait("biped")
     assert walk.kind == "biped" and walk.target_vx[0] != walk.target_vx[1]
-    cases_ = [{"disturbance": "push", "magnitude": m, "phase": 0.0} for m in (1.0, -20.0)]
+    cases_ = [{"disturbance": "push", "magnitude": m, "phase": 0.0}
+              for m in (0.0, 1.0, -20.0)] + [
+        {"disturbance": "step", "magnitude": 0.02, "phase": math.nan}]
     rows = robustness_map(walk, cases_, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
                           workers=2)
-    outcomes = {float(r["magnitude"]): (r["outcome"], r["failure"]) for r in rows}
-    assert outcomes[1.0] == ("recovered", "")
-    assert outcomes[-20.0] == ("fell", "fall")
-    assert main(["robustness", "--gait", "biped", "--disturbance", "step", "--output",
+    outcomes = {(r["disturbance"], float(r["magnitude"])): (r["outcome"], r["failure"])
+                for r in rows}
+    assert outcomes[("push", 0.0)] == ("recovered", "")      # its targets are its own walk
+    assert outcomes[("push", 1.0)] == ("recovered", "")
+    assert outcomes[("push", -20.0)] == ("fell", "fall")
+    assert outcomes[("step", 0.02)] == ("recovered", "")     # 2 cm up, heights above the foot
+    assert main(["robustness", "--gait", "biped", "--disturbance", "gain", "--output",
                  str(tmp_path / "x")]) == 2
+
+
+def test_a_step_needs_the_ground_heights_wired_to_the_controller():
+    """Unconnected, the controller's ground inputs stay 0 and it would measure heights above
+    the old ground: the map refuses, naming the connections."""
+    from orchestration.robustness import NominalVlo, disturbed_system
+    walk = Walk.of_gait("slow")
+    system = json.loads(json.dumps(walk.system))
+    system["connections"] = [c for c in system["connections"]
+                             if not c["to"].startswith("controller.ground_")]
+    import dataclasses
+    blind = dataclasses.replace(walk, system=system)
+    with pytest.raises(ValueError, match="plant.ground_left -> controller.ground_left"):
+        disturbed_system(blind, "step", -0.05, math.nan, NominalVlo(1.0, 0.8))
+    disturbed_system(walk, "step", -0.05, math.nan, NominalVlo(1.0, 0.8))   # wired: fine
+
+
+def test_loops_that_cannot_run_a_reference_refuse_it(paper_params):
+    """The compiled loop and the continuous-time one run the forward phase from the last
+    footfall only; the biped controller the forward phase: a stance-leg-angle reference or
+    another phase origin is refused, not run as something else."""
+    from controller.biped_controller import BipedController
+    from controller.gait_controller import GaitSchedule, StiffnessController
+    from controller.references import SLOW_GAIT, reference_for
+    from controller.stiffness_law import LawParams
+    from orchestration.compiled import CompiledController
+    from orchestration.continuous import run_continuous
+    p = paper_params
+    law = LawParams(p.m, p.g, p.lam1, p.lam2, p.beta0, p.zeta0)
+    angle = reference_for(SLOW_GAIT, p, angle_phase=True)
+    with pytest.raises(ValueError, match="stance-leg-angle"):
+        CompiledController.build(law, [angle], [])
+    controller = StiffnessController(law, GaitSchedule([angle], []), phase_origin="stance_angle")
+    with pytest.raises(ValueError, match="phase_origin"):
+        run_continuous(p, 0.96, 0.8, 0.0, SLOW_GAIT.alpha0, controller, 0.1)
+    with pytest.raises(ValueError, match="stance-leg angle"):
+        BipedController(reference=angle)

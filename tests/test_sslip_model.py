@@ -190,6 +190,7 @@ def test_a_raised_ground_below_a_descending_hip_touches_down_at_once(paper_param
     sim = make_sim(paper_params, slow_gait)
     sim.advance(0.05)
     assert sim.phase == 1 and sim.vy < 0.0
-    sim.set_ground(0.1)
+    events = sim.set_ground(0.1)
+    assert [e.kind for e in events] == ["touchdown"] and events[0].time == sim.t
     assert sim.phase == 2
     assert sim.leg_length(1) == pytest.approx(paper_params.L0, abs=1e-12)
