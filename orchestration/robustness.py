@@ -68,7 +68,7 @@ STEP = 1e-3              # s, the communication step (the gait-switch system's)
 HORIZON_MARGIN = 1.3     # run time over HORIZON_STEPS nominal periods: room for slower gaits
 VLO_CLEARANCE = 1e-6     # s: a VLO located at the push itself (phase 0) is not a step after it
 BIPED = "biped"          # the name of the biped walk among the gaits a map takes
-STOP_PERIODS = 2.0       # periods without a VLO before the run's end: a walk that stopped
+STOP_PERIODS = 2.0       # steps without a VLO before the run's end: a walk that stopped
 TIMEOUTS = {"sslip": 60.0, BIPED: 600.0}   # s per case by default (by Walk.kind): the first
                          # biped case in a fresh worker compiles the biped's kernels
 
@@ -405,8 +405,8 @@ def robustness_case(case: dict, shared: dict, timeout: float) -> dict:
     vlo = vlo[vlo["time"] > start + VLO_CLEARANCE]
     outcome, steps = classify(vlo["y"], vlo["vx"], np.take(walk.target_y, vlo["stance"]),
                               np.take(walk.target_vx, vlo["stance"]), fell)
-    last_step_end = result.data["time"][-1] - STOP_PERIODS * walk.period
-    if outcome == "other_gait" and vlo["time"][-1] < last_step_end:
+    if outcome == "other_gait" and stopped_stepping(vlo["time"], result.data["time"][-1],
+                                                    walk.period):
         outcome = "stopped"      # it stepped a little, then stood
     # the plant's stop message ends with the failure (plant.sslip_kernel.EVENT_NAMES)
     failure = ("fall" if walk.kind == BIPED else
@@ -419,6 +419,14 @@ def height_above_stance_foot(rows) -> np.ndarray:
     ground = np.where(rows["plant.stance_leg"] == 0, rows["plant.ground_left"],
                       rows["plant.ground_right"])
     return rows["plant.y"] - ground
+
+
+def stopped_stepping(vlo_times, end: float, period: float) -> bool:
+    """No VLO over the run's last STOP_PERIODS steps, a step being the longer of the nominal
+    period and the walk's own last VLO-to-VLO time (a much slower gait is still walking)."""
+    if len(vlo_times) >= 2:
+        period = max(period, float(vlo_times[-1] - vlo_times[-2]))
+    return end - float(vlo_times[-1]) > STOP_PERIODS * period
 
 
 ROBUSTNESS = Sweep(robustness_case, KEYS, FIELDS)

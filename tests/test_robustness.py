@@ -115,6 +115,9 @@ def test_classify_counts_steps_to_the_first_of_the_recovered_run():
     assert classify(ys, vxs, y, vx, fell=False) == ("other_gait", HORIZON_STEPS)
     assert classify(ys[:3], vxs[:3], y, vx, fell=True) == ("fell", 3)
     assert classify([], [], y, vx, fell=False) == ("stopped", 0)    # up, but no step made
+    from orchestration.robustness import stopped_stepping
+    assert stopped_stepping([1.0, 1.5], end=3.0, period=0.5)             # stood after two
+    assert not stopped_stepping([1.0, 2.5], end=4.0, period=0.5)         # a slower gait
 
 
 def test_largest_tolerated_counts_out_from_zero():
