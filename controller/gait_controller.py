@@ -194,8 +194,10 @@ class StiffnessController(PlainState):
         elif ref.angle_phase and not y - g_last > 0.0:
             # no leg angle for a hip at or below its foot (an unconnected input's 0)
             return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - g_last, vx, ev_eps, ref)
-        else:       # x − c_last, or the stance-leg angle's Y tan φ (ref.phase)
+        elif ref.angle_phase:   # the stance-leg angle's Y tan φ
             s = ref.phase(x, y, c_last, g_last)
+        else:
+            s = x - c_last
         if not self.enabled:
             y_ref, _, _, v_ref, _ = ref.evaluate(s)
             return self._output(0.0, 0.0, stance_leg, REGIME_OFF, y - g_last - y_ref,

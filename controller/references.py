@@ -118,6 +118,7 @@ class FourierReference:
     clamp_phase: bool = False
     angle_phase: bool = False
     kernel_data: np.ndarray | tuple = field(init=False, repr=False, compare=False)
+    angle_scale: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         y_coef, v_coef = _read_only(self.y_coef), _read_only(self.v_coef)
@@ -138,7 +139,10 @@ class FourierReference:
                   self.v_jump_phase, self.v_jump_width, y_coef[0], v_coef[0]]
         harmonics = np.column_stack([y_coef[1::2], y_coef[2::2], v_coef[1::2], v_coef[2::2]])
         data = kernel_vector(np.concatenate([header, harmonics.ravel()]))
-        for name, value in (("y_coef", y_coef), ("v_coef", v_coef), ("kernel_data", data)):
+        # Y = L0 sin α0 of a stance-leg-angle phase s = Y tan φ; 0 for the forward one
+        angle_scale = self.L0 * math.sin(self.alpha0) if self.angle_phase else 0.0
+        for name, value in (("y_coef", y_coef), ("v_coef", v_coef), ("kernel_data", data),
+                            ("angle_scale", angle_scale)):
             object.__setattr__(self, name, value)
 
     def __reduce__(self):
@@ -153,11 +157,6 @@ class FourierReference:
     @property
     def s_td(self) -> float:
         return float(self.kernel_data[REF_PHASE_ORIGIN])
-
-    @property
-    def angle_scale(self) -> float:
-        """Y = L0 sin α0 of a stance-leg-angle phase s = Y tan φ; 0 for the forward one."""
-        return self.L0 * math.sin(self.alpha0) if self.angle_phase else 0.0
 
     def phase(self, x: float, y: float, c_last: float, g_last: float = 0.0) -> float:
         """s at hip (x, y), the last footfall at (c_last, g_last) (:func:`phase_of`)."""

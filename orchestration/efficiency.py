@@ -173,7 +173,7 @@ BIPED_EFFICIENCY = Sweep(biped_efficiency_case, BIPED_KEYS, BIPED_FIELDS)
 def biped_efficiency_map(zeta0s, csv_path, shared: dict, scheduler: str = "processes",
                          workers=None, timeout: float | None = None,
                          progress: bool = False) -> list[dict]:
-    timeout = BIPED_EFFICIENCY_TIMEOUT if timeout is None else timeout
+    timeout = TIMEOUTS["biped"] if timeout is None else timeout
     cases = [{"zeta0": float(z)} for z in zeta0s]
     return run_sweep(BIPED_EFFICIENCY, cases, csv_path, shared, scheduler=scheduler,
                      workers=workers, timeout=timeout, progress=progress,
@@ -200,14 +200,15 @@ def plot_biped_efficiency(rows: list[dict], path) -> None:
     plt.close(fig)
 
 
-EFFICIENCY_TIMEOUT, BIPED_EFFICIENCY_TIMEOUT = 120.0, 600.0   # s per case by default
+TIMEOUTS = {"sslip": 120.0, "biped": 600.0}   # s per case by default (the first biped case
+                                              # in a fresh worker compiles its kernels)
 
 
 def efficiency_map(gait: str, zetas, csv_path, shared: dict, scheduler: str = "processes",
                    workers=None, timeout: float | None = None,
                    progress: bool = False) -> list[dict]:
     Gait.of(gait)     # a gait of Sec. IV, or a ValueError naming them
-    timeout = EFFICIENCY_TIMEOUT if timeout is None else timeout
+    timeout = TIMEOUTS["sslip"] if timeout is None else timeout
     cases = [{"zeta_ref": float(z)} for z in zetas]
     return run_sweep(EFFICIENCY, cases, csv_path, {**shared, "gait": gait},
                      scheduler=scheduler, workers=workers, timeout=timeout, progress=progress,

@@ -372,9 +372,10 @@ class BipedSimulator:
         return twin
 
     def push(self, impulse: float):
-        """A horizontal impulse (N s, forward positive) on the hip, now: q̇ jumps by
+        """A horizontal impulse (N s, forward positive) on the hip, now: the equations of
+        motion of Sec. V, M(q) q̈ = Q, integrated over the impulse give a jump of q̇ by
         M(q)⁻¹ e_x · impulse (the hip's position is q[IX], so e_x is the impulse's
-        generalised direction), q does not. The contact is compliant, so the ground takes
+        generalised direction); q does not move. The contact is compliant, so the ground takes
         no impulse of its own."""
         impulse = check_finite("impulse", impulse)
         if self.params.pin_hip:
