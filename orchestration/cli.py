@@ -27,6 +27,7 @@ from .outputs import (check_output_dir, check_output_file, json_text, output_loc
 from .system import STEP_RANGE, STOP_TIME_RANGE, check_step_fits
 
 COMMANDS = {}
+INTERRUPTED = 130         # the exit status of a command stopped by Ctrl-C
 COUNT = Range(1)          # a number of grid points, workers, steps
 INDEX = Range(0)          # a step index
 
@@ -181,11 +182,25 @@ def add_sweep_args(p: argparse.ArgumentParser, timeout: float | None, timeout_he
                    help="wall seconds a case may take" + timeout_help)
 
 
+def add_map_args(p: argparse.ArgumentParser, timeouts: dict, output: Path,
+                 json_help: str) -> None:
+    """The sweep settings and outputs of a map over the S-SLIP and the biped (robustness,
+    efficiency): ``timeouts`` the per-case defaults by walk kind ("sslip", "biped")."""
+    add_sweep_args(p, timeout=None, timeout_help=(
+        f" (default {timeouts['sslip']:g}; the biped {timeouts['biped']:g}: the first case "
+        f"in a worker compiles its kernels)"))
+    p.add_argument("--output", type=Path, default=output)
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="FMU folder (default: the cached build of the current sources)")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--json", action="store_true", help=json_help)
+
+
 def interrupted(stop, csv_path: Path, what: str) -> int:
     """Ctrl-C during a sweep: what was kept, and the exit status 130."""
     print(f"interrupted: {len(stop.rows)} finished {what} kept in {csv_path}; run again to "
           f"finish the others", file=sys.stderr)
-    return 130
+    return INTERRUPTED
 
 
 def scheduler_name(text: str) -> str:
@@ -329,14 +344,7 @@ def add_robustness_args(p: argparse.ArgumentParser):
                    help="largest ground step (m); the grid spans -max (down)..max (up)")
     p.add_argument("--n-step", type=whole(COUNT), default=20,
                    help="ground steps in the grid")
-    add_sweep_args(p, timeout=None, timeout_help=(
-        f" (default {TIMEOUTS['sslip']:g}; the biped {TIMEOUTS['biped']:g}: the first case "
-        f"in a worker compiles its kernels)"))
-    p.add_argument("--output", type=Path, default=Path("out/robustness"))
-    p.add_argument("--fmu-dir", type=Path, default=None,
-                   help="FMU folder (default: the cached build of the current sources)")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_map_args(p, TIMEOUTS, Path("out/robustness"), "print the summary as JSON")
 
 
 @command("robustness", "recovery maps of an S-SLIP gait: pushes, mass, knee-stiffness and gain "
@@ -398,7 +406,7 @@ def cmd_robustness(args):
 # --- vskwalk efficiency -------------------------------------------------------------------
 def add_efficiency_args(p: argparse.ArgumentParser):
     from controller.references import PAPER_GAITS
-    from .efficiency import BIPED_EFFICIENCY_TIMEOUT, EFFICIENCY_TIMEOUT
+    from .efficiency import TIMEOUTS
     p.add_argument("--gait", choices=sorted(PAPER_GAITS) + ["biped"], default="slow",
                    help="the speed (Froude number) and angle of attack of this gait; biped: "
                         "vskwalk biped-walk's walk over its knees' zeta0 (--zeta0)")
@@ -409,14 +417,7 @@ def add_efficiency_args(p: argparse.ArgumentParser):
                    metavar=("MIN", "MAX"), help="--gait biped: the knees' base stiffness "
                                                "(N m/rad), > 0")
     p.add_argument("--n-zeta", type=whole(COUNT), default=13)
-    add_sweep_args(p, timeout=None, timeout_help=(
-        f" (default {EFFICIENCY_TIMEOUT:g}; the biped {BIPED_EFFICIENCY_TIMEOUT:g}: the "
-        f"first case in a worker compiles its kernels)"))
-    p.add_argument("--output", type=Path, default=Path("out/efficiency"))
-    p.add_argument("--fmu-dir", type=Path, default=None,
-                   help="FMU folder (default: the cached build of the current sources)")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    add_map_args(p, TIMEOUTS, Path("out/efficiency"), "print the rows as JSON")
 
 
 @command("efficiency", "cost of transport of the controlled S-SLIP walking the natural gaits "
@@ -517,7 +518,7 @@ def resolve_system(name_or_path: str) -> Path:
 
 def exit_code(stop_reason: str) -> int:
     """0 completed, 130 interrupted (Ctrl-C), 3 ended early (fell, failed)."""
-    return {"stop_time": 0, "interrupted": 130}.get(stop_reason, 3)
+    return {"stop_time": 0, "interrupted": INTERRUPTED}.get(stop_reason, 3)
 
 
 def read_reference(path: Path):
@@ -787,7 +788,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:     # outside a run (during a build, a search, the writing)
         print(f"vskwalk {args.command}: interrupted; the files written so far are complete, "
               f"the others were not written", file=sys.stderr)
-        return 130
+        return INTERRUPTED
 
 
 def _one_line(error: Exception) -> str:
@@ -795,8 +796,17 @@ def _one_line(error: Exception) -> str:
 
 
 def run_and_exit(argv=None):
-    """Console entry point: main(), its return value the process's exit status."""
-    sys.exit(main(argv))
+    """Console entry point: main(), its return value the process's exit status. An
+    interrupted command (its kept results already written and its locks released) leaves
+    at once: at a normal exit the interpreter joins a process pool's manager thread, which
+    can hang forever when Ctrl-C reached the pool's workers too (seen once in three on a
+    biped map: the message printed, the process never ended)."""
+    status = main(argv)
+    if status == INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(INTERRUPTED)
+    sys.exit(status)
 
 
 if __name__ == "__main__":
