@@ -21,7 +21,7 @@ from .events import EVENT_TOL_RANGE, Bracket, Watch
 from .fmi import FmiBackend
 from .local import LocalBackend, check_parameters
 from .protocol import InstanceError, Terminated
-from .results import CosimResult, EventRecord, build_data
+from .results import COMPLETED, CosimResult, EventRecord, build_data
 from .system import STEP_RANGE, STOP_TIME_RANGE, System, check_step_fits, split_name
 
 FATAL = 4
@@ -77,7 +77,7 @@ def check_run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol
 
 def run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol=1e-9,
         locate_events=True, record=None, input_overrides=None, backend="fmi",
-        progress=None) -> CosimResult:
+        progress=None, until=None) -> CosimResult:
     """Co-simulate ``system`` from 0 to ``stop_time`` on the grid k * ``step``.
 
     ``fmu_dir`` is where FMU files are (default: the system file's folder); ``backend``
@@ -91,6 +91,10 @@ def run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol=1e-9,
     ``progress`` is a tqdm-like bar (``update(seconds)``, ``close()``) advanced in simulated
     seconds about 200 times per run, and closed at the end.
 
+    ``until`` is a function of an :class:`EventRecord` called for each event as it is
+    logged; where it returns True the run ends at that event's communication point
+    (stop_reason "event"), the instances stepped to it and nothing after it.
+
     Every setting and parameter is checked before anything is instantiated (ParameterError
     naming it and its range). Instance failures and terminations end the run cleanly and are
     reported in the result; Ctrl-C raises :class:`CosimInterrupted` carrying the partial
@@ -100,7 +104,7 @@ def run(system: System, fmu_dir=None, stop_time=None, step=None, event_tol=1e-9,
                      system.stop_time if stop_time is None else stop_time,
                      system.step if step is None else step, event_tol, locate_events, record,
                      input_overrides or {})
-    master.progress = progress
+    master.progress, master.until = progress, until
     try:
         return master.execute()
     finally:
@@ -135,7 +139,7 @@ class _Master:
         self.stop_time, self.step, self.event_tol = float(stop_time), float(step), event_tol
         self.locate_events = locate_events
         self._step_states = []    # the states of the last step's start, taken into again
-        self.progress = None
+        self.progress = self.until = None
         self.overrides = input_overrides
         _check_overrides(input_overrides, system,
                          {name: backend.variables(d) for name, d in self.descriptions.items()})
@@ -182,12 +186,12 @@ class _Master:
         self._step_states = []
         for instance in self.instances:
             instance.close()
-        failed = self.active if reason != "stop_time" else None
+        failed = self.active if reason not in COMPLETED else None
         return CosimResult(
             data=build_data(self.columns, self.column_types, self.rows),
             events=self.events, stop_reason=reason,
             failed_instance=failed.name if failed else None,
-            failure_time=self.time if reason != "stop_time" else None,
+            failure_time=self.time if reason not in COMPLETED else None,
             failure_log=list(failed.log) if failed else [],
             failure_message=message,
             logs={i.name: i.log for i in self.instances})
@@ -307,8 +311,11 @@ class _Master:
         for k in range(1, steps + 1):
             grid_time = self.stop_time if k == steps else k * self.step
             while time < grid_time:
+                logged = len(self.events)
                 time = self._advance_to(time, grid_time)
                 self._record(time)
+                if self.until is not None and any(map(self.until, self.events[logged:])):
+                    raise _Stop("event", f"the run ends at the event at t = {time!r} s")
             if self._interrupt_requested:
                 raise KeyboardInterrupt
             if self.progress is not None and (k % report_every == 0 or k == steps):

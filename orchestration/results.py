@@ -15,6 +15,9 @@ import numpy as np
 from .outputs import atomic_file
 
 EVENT_COLUMNS = ("time", "instance", "indicator", "direction", "iterations", "rollbacks")
+#: the stop reasons of a run that ended as asked: at its stop time, or at an event its
+#: ``until`` chose
+COMPLETED = ("stop_time", "event")
 
 
 @dataclass
@@ -44,7 +47,8 @@ class CosimResult:
     """What a run produced, complete or not.
 
     ``data`` is a numpy structured array (``time`` first); ``stop_reason`` is one
-    of "stop_time", "terminated", "error", "interrupted"; for the last three
+    of "stop_time", "event" (the event the run's ``until`` chose), "terminated", "error",
+    "interrupted"; for the last three
     ``failed_instance``/``failure_time``/``failure_log`` say who stopped, when
     (the communication point the failing call started from) and what that
     instance logged. ``logs`` holds every instance's log lines.
@@ -61,7 +65,7 @@ class CosimResult:
 
     @property
     def completed(self) -> bool:
-        return self.stop_reason == "stop_time"
+        return self.stop_reason in COMPLETED
 
     def stop_description(self) -> str:
         """How the run ended, for people: when, and for a failure who and why (the
@@ -69,6 +73,8 @@ class CosimResult:
         end = float(self.data["time"][-1]) if len(self.data) else 0.0
         if self.stop_reason == "stop_time":
             return f"completed at t = {end:.9g} s"
+        if self.stop_reason == "event":
+            return f"ended at the chosen event at t = {end:.9g} s"
         if self.stop_reason == "interrupted":
             return f"interrupted at t = {end:.9g} s (Ctrl-C); everything recorded is written"
         when = end if self.failure_time is None else self.failure_time

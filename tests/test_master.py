@@ -78,6 +78,19 @@ def test_indicator_events_are_located_at_the_analytic_bounce_times(fmu_dir):
     assert all(e.rollbacks >= e.iterations for e in result.events)
 
 
+def test_until_ends_the_run_at_the_chosen_event(fmu_dir):
+    """The run stops at the second bounce: its last row is that event's point, it counts as
+    completed, and nothing after it was stepped or logged."""
+    bounces = analytic_bounce_times(3)
+    result = run(ball_system(fmu_dir, events=[GROUND]),
+                 until=lambda event: event.time > bounces[0] + 0.1)
+    assert result.stop_reason == "event" and result.completed
+    assert [e.time for e in result.events] == pytest.approx(bounces[:2], abs=1e-9)
+    assert result.data["time"][-1] == result.events[-1].time
+    assert result.failed_instance is None
+    assert "chosen event" in result.stop_description()
+
+
 def test_only_crossings_in_the_declared_direction_fire(fmu_dir):
     falling = {**GROUND, "direction": -1}
     result = run(ball_system(fmu_dir, events=[falling]))
