@@ -89,6 +89,7 @@ _OUTPUT_SPEC = (
     ("knee_torque", "real", True), ("zeta", "real", True), ("beta_eq", "real", True),
     ("hip_torque_cmd", "real", False), ("ev_touchdown", "real", False),
     ("ev_liftoff", "real", False), ("event_time", "real", False), ("ground", "real", True),
+    ("ev_vlo", "real", False),
 )
 OUTPUTS = tuple((f"{name}_{side}" if per_leg else name, kind)
                 for name, kind, per_leg in _OUTPUT_SPEC
@@ -99,7 +100,7 @@ _FIRST = np.cumsum([0] + [2 if per_leg else 1 for *_, per_leg in _OUTPUT_SPEC]).
  O_ALPHA, O_L, O_C, O_FOOT_Y, O_CONTACT, O_FN, O_FT, O_STICK, O_PHASE, O_STANCE, O_LEADING,
  O_E_KIN, O_E_GRAV, O_E_SPRING, O_E_CONTACT, O_E_TOTAL, O_HIP_TORQUE, O_HIP_POWER,
  O_HIP_CURRENT, O_HIP_VOLTAGE, O_HIP_POWER_ELEC, O_KNEE_TORQUE, O_ZETA, O_BETA_EQ,
- O_HIP_TORQUE_CMD, O_EV_TOUCHDOWN, O_EV_LIFTOFF, O_EVENT_TIME, O_GROUND) = _FIRST[:-1]
+ O_HIP_TORQUE_CMD, O_EV_TOUCHDOWN, O_EV_LIFTOFF, O_EVENT_TIME, O_GROUND, O_EV_VLO) = _FIRST[:-1]
 N_OUTPUTS = len(OUTPUTS)
 _NAMES = tuple(name for name, _ in OUTPUTS)
 _BOOLEANS = tuple(name for name, kind in OUTPUTS if kind == "boolean")
@@ -120,7 +121,9 @@ def fill_outputs(hs, P, out, work):
     in contact (contact function <= 0), 1 with one, 3 with none; stance leg the loaded foot in SS, the rear foot in DS,
     the lower one otherwise; leading leg the front foot in DS, −1 otherwise. Touch-down and
     lift-off indicator: the larger of the feet's contact functions (plant.contact.contact_gap),
-    negative exactly in double support.
+    negative exactly in double support. VLO indicator: x − c of the front loaded foot (of
+    the stance foot in flight); it rises through 0 only where the hip passes over its
+    stance foot, and falls (a jump) at every touch-down ahead.
     """
     s = hs[H_S:H_U]
     u = hs[H_U:H_U + NU]
@@ -183,6 +186,8 @@ def fill_outputs(hs, P, out, work):
     out[O_EV_TOUCHDOWN] = ev
     out[O_EV_LIFTOFF] = ev
     out[O_EVENT_TIME] = hs[H_EVENT]
+    front = 1 - stance if phase == PHASE_DS else stance
+    out[O_EV_VLO] = x - D[D_XF + front]
 
 
 @njit(cache=True)

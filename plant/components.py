@@ -639,6 +639,8 @@ BIPED_DESCRIPTIONS = {
     "ev_liftoff": "event indicator: the larger of the feet's contact functions; rises "
                   "through 0 at a lift-off that ends double support",
     "event_time": "time of the last contact change located inside the last step (NaN: none)",
+    "ev_vlo": "event indicator: x - c of the front loaded foot (of the stance foot in "
+              "flight); rises through 0 at a VLO, the hip over its stance foot",
 }
 
 

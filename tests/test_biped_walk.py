@@ -283,3 +283,18 @@ def test_touchdowns_are_measured_at_the_first_sample_in_contact(passive):
         ds = np.flatnonzero(d["plant.phase"][i:] != PHASE_DS)[0]      # samples in DS from i
         assert row["double_support"] == pytest.approx(t[i + ds] - t[i])
         assert row["foot_speed_td"] < 0.0 and row["impact_peak_bw"] > 1.0
+
+
+def test_the_vlo_indicator_rises_at_the_walks_vlos():
+    """plant.ev_vlo declared as an event: the master locates exactly the VLOs that
+    biped_analysis reads off the recorded points of the same run (hip over the stance foot
+    in single support), and nothing else; the run starts at a VLO (its first event)."""
+    from orchestration.master import run
+    from orchestration.biped_stability import VLO_EVENT
+    system = bw.biped_system(bw.PASSIVE_CONTROL, None, 5.5)
+    system.events.append(VLO_EVENT)
+    result = run(system, None, backend="local")
+    located = [e.time for e in result.events if e.indicator == "ev_vlo"]
+    read_off = [t for t, _ in vlo_times(result.data)]
+    assert len(read_off) >= 6 and located[0] < 1e-8
+    assert located == pytest.approx(read_off, abs=1e-9)
