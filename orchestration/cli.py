@@ -279,24 +279,31 @@ STABILITY_STEP_RANGE = Range(0.0, 0.01, open_low=True)     # s
 # --- vskwalk stability --------------------------------------------------------------------
 def add_stability_args(p: argparse.ArgumentParser):
     from controller.references import PAPER_GAITS
-    add_one_gait_args(p, PAPER_GAITS)
-    p.add_argument("--step", type=number(STABILITY_STEP_RANGE), default=1e-3,
-                   help="communication step h of the sampled-data controller (s)")
+    add_one_gait_args(p, PAPER_GAITS, biped=True)
+    p.add_argument("--step", type=number(STABILITY_STEP_RANGE), default=None,
+                   help="communication step h of the sampled-data controller (s; default "
+                        "1 ms, a biped --system's own step)")
     p.add_argument("--output", type=Path, default=None,
                    help="folder for stability.json and the convergence figure")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 @command("stability", "Floquet multipliers at VLO (open and closed loop) and the gait "
-                      "sensitivity norm of an S-SLIP gait")
+                      "sensitivity norms of an S-SLIP gait or the biped walk")
 def cmd_stability(args):
     from .stability import ControlledGait, StabilityError, format_report, stability
 
-    walk = one_gait(args, ControlledGait)
+    biped = _biped_stability_system(args)
+    walk = None if biped is not None else one_gait(args, ControlledGait)
     if args.output is not None:
         check_output_dir("--output", args.output)
     try:
-        report = stability(walk, args.step)
+        if biped is not None:
+            from .biped_stability import biped_stability, format_biped_report
+            report = biped_stability(biped or None, args.step)
+            format_report = format_biped_report
+        else:
+            report = stability(walk, 1e-3 if args.step is None else args.step)
     except StabilityError as failure:
         print(f"vskwalk stability: {failure}", file=sys.stderr)
         return 3
@@ -308,6 +315,21 @@ def cmd_stability(args):
             plot_stability_convergence(report, args.output / "stability_convergence.png")
     print(json_text(report, indent=2) if args.json else format_report(report))
     return 0
+
+
+def _biped_stability_system(args):
+    """For a biped: the --system file's System, or "" for --gait biped (the walk's own);
+    None for an S-SLIP gait."""
+    from .system import load_system
+    if args.gait == "biped":
+        if args.system is not None:
+            raise ValueError("give --gait or --system, not both")
+        return ""
+    if args.system is None:
+        return None
+    system = load_system(args.system)
+    models = {Path(c.fmu).stem for c in system.components}
+    return system if "BipedPlant" in models else None
 
 
 # --- vskwalk robustness -------------------------------------------------------------------

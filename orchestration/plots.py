@@ -159,8 +159,9 @@ def plot_biped_figures(result: CosimResult, out_dir, hip_figure: str, title: str
 
 
 def plot_stability_convergence(report: dict, path: Path) -> None:
-    """Moduli of the closed-loop multipliers against the finite-difference perturbation δ
-    (orchestration.stability.convergence), with the continuous-time law's as lines."""
+    """Moduli of the closed-loop multipliers against the perturbation δ
+    (orchestration.stability.convergence, orchestration.biped_stability.convergence), with
+    the continuous-time law's as lines where there is one and the biped fit's residual."""
     plt = _pyplot()
     rows = report["convergence"]
     deltas = [row["delta"] for row in rows]
@@ -168,12 +169,15 @@ def plot_stability_convergence(report: dict, path: Path) -> None:
     for i, colour in enumerate(("tab:blue", "tab:orange", "tab:green")):
         ax.loglog(deltas, [row["moduli"][i] for row in rows], "o-", color=colour, ms=4,
                   label=f"|λ{i + 1}| sampled-data, h = {report['step'] * 1e3:g} ms")
-        continuous = report["continuous_moduli"][i]
+        continuous = report.get("continuous_moduli", [0.0] * 3)[i]
         if continuous > 0:
             ax.axhline(continuous, color=colour, ls="--", lw=0.8,
                        label=f"|λ{i + 1}| continuous-time")
+    if "residual" in rows[0]:
+        ax.loglog(deltas, [row["residual"] for row in rows], "s--", color="tab:gray", ms=4,
+                  label="fit residual (share of the response unexplained)")
     ax.axvline(report["delta"], color="gray", lw=0.8, ls=":", label="δ reported")
-    ax.set_xlabel("perturbation δ (units L0, √(g L0))")
+    ax.set_xlabel(f"perturbation δ (units {report.get('delta_units', 'L0, √(g L0)')})")
     ax.set_ylabel("|closed-loop multiplier|")
     ax.set_title(f"{report['gait']}: closed-loop multipliers at VLO")
     ax.grid(alpha=0.3, which="both")

@@ -74,6 +74,11 @@ class VloStep:
     period: float       # s
     step_length: float  # m
 
+    @property
+    def indicators(self) -> np.ndarray:
+        """The gait indicators of the step (Hobbelen & Wisse): its time and length."""
+        return np.array([self.period, self.step_length])
+
 
 def _next_vlo(result) -> VloStep:
     """The first VLO after the first lift-off of a run started at VLO at x = 0 (what the
@@ -176,10 +181,10 @@ class ClosedLoopMap:
 
 @dataclass(frozen=True)
 class Linearisation:
-    """The map at a point: Jacobian J = ∂z'/∂z and C = ∂(T, L_step)/∂z."""
+    """The map at a point: Jacobian J = ∂z'/∂z and C = ∂(gait indicators)/∂z."""
 
     z: np.ndarray
-    step: VloStep
+    step: object        # what the map returned at z (z, indicators)
     jacobian: np.ndarray
     indicators: np.ndarray
 
@@ -191,17 +196,19 @@ class Linearisation:
 
 
 def linearise(step_map: Callable, z, scale, delta: float = DELTA) -> Linearisation:
-    """Central differences of ``step_map`` at z with perturbations δ·scale."""
+    """Central differences of ``step_map`` (z -> an object with ``z`` and ``indicators``)
+    at z with perturbations δ·scale."""
     z = np.asarray(z, float)
-    jac, ind = np.empty((3, 3)), np.empty((2, 3))
-    for j in range(3):
-        dz = np.zeros(3)
+    centre = step_map(z)
+    jac = np.empty((len(z), len(z)))
+    ind = np.empty((len(centre.indicators), len(z)))
+    for j in range(len(z)):
+        dz = np.zeros(len(z))
         dz[j] = delta * scale[j]
         hi, lo = step_map(z + dz), step_map(z - dz)
         jac[:, j] = (hi.z - lo.z) / (2 * dz[j])
-        ind[:, j] = ((hi.period - lo.period) / (2 * dz[j]),
-                     (hi.step_length - lo.step_length) / (2 * dz[j]))
-    return Linearisation(z, step_map(z), jac, ind)
+        ind[:, j] = (hi.indicators - lo.indicators) / (2 * dz[j])
+    return Linearisation(z, centre, jac, ind)
 
 
 def fixed_point(step_map: Callable, z0, scale) -> np.ndarray:
@@ -213,7 +220,7 @@ def fixed_point(step_map: Callable, z0, scale) -> np.ndarray:
         residual = lin.step.z - z
         if np.max(np.abs(residual / scale)) < NEWTON_TOL:
             return z
-        z = z - np.linalg.solve(lin.jacobian - np.eye(3), residual)
+        z = z - np.linalg.solve(lin.jacobian - np.eye(len(z)), residual)
     residual = step_map(z).z - z
     if np.max(np.abs(residual / scale)) < NEWTON_TOL:
         return z

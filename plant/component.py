@@ -380,6 +380,13 @@ class Component:
             self.values[:] = values          # (build may write outputs), then its state
         self.restore_model_state(model)
 
+    def start_from(self, model_state) -> None:
+        """Put ``model_state`` (as :meth:`model_state` gives it) in place of the model's own,
+        at the component's current time; the outputs follow it. A map that starts every
+        run from a state of another (orchestration.biped_stability)."""
+        self.restore_model_state(model_state)
+        self._pending = _STEPPED
+
     def _changed_parameters(self) -> str:
         changed = [v.name for i, v in enumerate(self.variables)
                    if v.causality == PARAMETER and self.values[i] != v.start]
