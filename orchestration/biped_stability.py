@@ -37,8 +37,9 @@ Table I), so the map is the stride: left-stance VLO to the next left-stance VLO.
   response, the terrain step among the inputs. The fit's residual says how much of the
   response the jumps (and the nonlinearity) leave unexplained; :func:`convergence` scans δ.
   Its eigenvalues are the multipliers the closed loop shows to perturbations of that size.
-  Entries overwritten before they are used (θ_lo and α_lo, latched anew at every
-  lift-off) give multipliers ~0.
+  The stride's end is a function of fewer entries than 25 (after the next lift-off only
+  the mechanical and actuator states matter, the latches being taken anew), so several
+  multipliers are ~0.
 * Gait sensitivity norms (Hobbelen & Wisse 2007; orchestration.stability): indicators the
   two steps' times and lengths (VLO to VLO, the hip's travel). A push: a horizontal impulse
   at the hip at VLO, q̇ += M⁻¹e_x P (plant.biped.BipedSimulator.push), per m/s of the hip's
@@ -56,9 +57,9 @@ import numpy as np
 
 from controller.biped_controller import S_ALPHA_LO, S_C_LAST, S_S_FOOTFALL, S_THETA_LO
 from plant import biped_model as bm
-from plant.biped import O_STANCE
+from plant.biped import O_EV_VLO, O_PHASE, O_STANCE
 from plant.biped_model import H_EVENT, H_S, H_T, IBE, ITH, IX, IY, IZ, NQ
-from plant.codes import LEFT
+from plant.codes import LEFT, PHASE_SS
 from plant.vsa import (STATE_BETA_EQ, STATE_BETA_EQ_RATE, STATE_PIVOT, STATE_PIVOT_RATE,
                        STATE_TIME)
 
@@ -78,7 +79,7 @@ STRIDES = 24             # strides iterated from the settled walk's VLO to its a
 ATTRACTOR_STRIDES = 8    # the last of them, over which the attractor is measured
 EVENT_TOL = 1e-9         # s: the walk's own (at 1e-12 the location fails now and then,
                          # which jumps the stride by ~1e-5 s)
-STRIDE_MARGIN = 0.1      # s: a VLO this early is the start's own (a perturbation behind it)
+VLO_TOL = 1e-6           # m: |ev_vlo| at a VLO's located point (a jump lands far from 0)
 
 # the state: (component, where in its snapshot, unit kind) per entry; "plant" indexes hs,
 # "actuator" the VSA state, "controller" the controller's state vector
@@ -125,6 +126,7 @@ class Stride:
 
     z: np.ndarray
     indicators: np.ndarray    # (T_right, L_right, T_left, L_left): s, m
+    snapshots: dict           # the components' model states at its end
 
 
 class _Instance(LocalInstance):
@@ -174,7 +176,7 @@ class BipedStrideMap:
         backend = _Backend({})
 
         def settled_left_vlo(event):
-            return (event.indicator == VLO_EVENT.variable and event.time > SETTLE
+            return (event.time > SETTLE and _is_vlo(event, backend)
                     and _stance(backend) == LEFT)
         result = run(self._system(), None, stop_time=2.0 * SETTLE, step=self.step,
                      backend=backend, until=settled_left_vlo, record=["plant.x"])
@@ -182,7 +184,8 @@ class BipedStrideMap:
             raise StabilityError(f"{self.name}: no left-stance VLO after {SETTLE:g} s of "
                                  f"walking ({result.stop_description()})")
         vlos = [e.time for e in result.events if e.indicator == VLO_EVENT.variable]
-        self.step_period = float(np.mean(np.diff(vlos[-9:])))
+        self.step_period = float(np.mean(np.diff(vlos[-9:])))   # (jumps among them: none
+        # in a settled walk, and a mean of eight steps for a horizon)
         self.horizon = 3.0 * self.step_period          # a stride and a margin
         self.snapshots = {name: made.component.model_state()
                           for name, made in backend.made.items()}
@@ -220,19 +223,25 @@ class BipedStrideMap:
         return {"plant": plant, "actuator": actuator, "controller": (controller, None, None)}
 
     # .. the map ..
-    def __call__(self, z, ground_step: float = 0.0, push: float = 0.0) -> Stride:
-        """One stride from z; ``ground_step``: the ground ahead of BIPED_STEP_EDGE that
-        much higher (the state returned is measured above it)."""
+    def __call__(self, z, ground_step: float = 0.0, base: dict | None = None) -> Stride:
+        """One stride from z (written into the snapshots ``base``, default the settled
+        walk's); ``ground_step``: the ground ahead of BIPED_STEP_EDGE that much higher (the
+        state returned is measured above it). A VLO counts once a foot has touched down
+        since the last one counted (the start's own, at a perturbation behind the
+        section, does not)."""
         system = self._system()
         if ground_step:
             system.component("plant").parameters.update(
                 {"ground_step_x": BIPED_STEP_EDGE, "ground_step_height": ground_step})
-        backend = _Backend(self.snapshots_of(z))
-        vlos = []
+        backend = _Backend(self.snapshots_of(z, base))
+        vlos, stepped = [], [False]
 
         def second_vlo(event):
-            if event.indicator == VLO_EVENT.variable and event.time > STRIDE_MARGIN:
+            if event.indicator == "ev_touchdown":
+                stepped[0] = True
+            elif stepped[0] and _is_vlo(event, backend):
                 vlos.append(event.time)
+                stepped[0] = False
             return len(vlos) == 2
         result = run(system, None, stop_time=self.horizon, step=self.step,
                      event_tol=EVENT_TOL, backend=backend, until=second_vlo,
@@ -246,7 +255,7 @@ class BipedStrideMap:
         end[0] -= ground_step
         x = [float(result.data["plant.x"][result.data["time"] == t][-1]) for t in vlos]
         indicators = np.array([vlos[0], x[0], vlos[1] - vlos[0], x[1] - x[0]])
-        return Stride(end, indicators)
+        return Stride(end, indicators, snapshots)
 
     def push_direction(self, z) -> np.ndarray:
         """∂z/∂(hip ẋ) of a horizontal impulse at the hip (q̇ += M⁻¹e_x P), per m/s."""
@@ -273,10 +282,34 @@ def _check_instances(system: dict) -> None:
         raise ValueError(f"system {system.get('name', '')!r}: the biped stride map needs "
                          f"the instances {INSTANCES} (as vskwalk biped-walk's system), "
                          f"found {models}")
-    actuator = next(c for c in system["components"] if c["name"] == "actuator")
-    if actuator.get("parameters", {}).get("mode", 0) != 1:
+    parameters = {c["name"]: c.get("parameters", {}) for c in system["components"]}
+    if parameters["actuator"].get("mode", 0) != 1:
         raise ValueError(f"system {system.get('name', '')!r}: the biped stride map needs "
                          f"vsaUT-II knee actuators (actuator mode 1)")
+    plant = parameters["plant"]
+    if plant.get("push_impulse", 0.0) != 0.0 or plant.get("ground_step_height", 0.0) != 0.0:
+        raise ValueError(f"system {system.get('name', '')!r}: the plant's push or ground step "
+                         f"would act again in every stride (each starts at t = 0, x = 0): "
+                         f"set push_impulse and ground_step_height to 0")
+    wired = {(c["from"], c["to"]) for c in system["connections"]}
+    missing = [f"plant.{v} -> controller.{v}" for v in ("ground_left", "ground_right")
+               if (f"plant.{v}", f"controller.{v}") not in wired]
+    if missing:
+        raise ValueError(f"system {system.get('name', '')!r}: the terrain step's response "
+                         f"needs the controller to see the ground: connect {missing}")
+    if parameters["controller"].get("phase_origin", 0) == 1:
+        raise ValueError(f"system {system.get('name', '')!r}: controller phase_origin 1 (from "
+                         f"the start) has no stride map: its phase runs on with the "
+                         f"reference's own step, not the walk's")
+
+
+def _is_vlo(event, backend: _Backend) -> bool:
+    """A VLO: ev_vlo rising continuously through 0 in single support (it also jumps up
+    where a leading foot bounces off or a foot scuffs ahead of the hip: far from 0)."""
+    if event.indicator != VLO_EVENT.variable:
+        return False
+    out = backend.made["plant"].component.sim.output_array()
+    return out[O_PHASE] == PHASE_SS and abs(out[O_EV_VLO]) < VLO_TOL
 
 
 def _stance(backend: _Backend) -> int:

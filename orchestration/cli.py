@@ -300,6 +300,8 @@ def cmd_stability(args):
     try:
         if biped is not None:
             from .biped_stability import biped_stability, format_biped_report
+            if biped and args.step is None:      # a --system file's own step
+                STABILITY_STEP_RANGE.check("the system's step", biped.step)
             report = biped_stability(biped or None, args.step)
             format_report = format_biped_report
         else:

@@ -169,7 +169,7 @@ class _Master:
             self._simulate()
             return self._finish("stop_time")
         except _Stop as stop:
-            return self._finish(stop.reason, str(stop))
+            return self._finish(stop.reason, None if stop.reason == "event" else str(stop))
         except Terminated as stop:
             return self._finish("terminated", str(stop))
         except InstanceError as error:

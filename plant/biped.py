@@ -122,8 +122,9 @@ def fill_outputs(hs, P, out, work):
     the lower one otherwise; leading leg the front foot in DS, −1 otherwise. Touch-down and
     lift-off indicator: the larger of the feet's contact functions (plant.contact.contact_gap),
     negative exactly in double support. VLO indicator: x − c of the front loaded foot (of
-    the stance foot in flight); it rises through 0 only where the hip passes over its
-    stance foot, and falls (a jump) at every touch-down ahead.
+    the stance foot in flight); it rises continuously through 0 only where the hip passes
+    over its stance foot, falls (a jump) at every touch-down ahead, and jumps up where a
+    leading foot bounces off or a foot scuffs ahead of the hip (far from 0 after the jump).
     """
     s = hs[H_S:H_U]
     u = hs[H_U:H_U + NU]

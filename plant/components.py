@@ -640,7 +640,8 @@ BIPED_DESCRIPTIONS = {
                   "through 0 at a lift-off that ends double support",
     "event_time": "time of the last contact change located inside the last step (NaN: none)",
     "ev_vlo": "event indicator: x - c of the front loaded foot (of the stance foot in "
-              "flight); rises through 0 at a VLO, the hip over its stance foot",
+              "flight); rises continuously through 0 at a VLO, the hip over its stance "
+              "foot (a jump up, far from 0, where a leading foot bounces off)",
 }
 
 

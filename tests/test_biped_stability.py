@@ -32,9 +32,16 @@ def on_attractor(stride_map):
     return z, fitted_linearisation(stride_map, z)
 
 
-def test_the_state_goes_through_the_snapshots_unchanged(stride_map):
-    z = stride_map.settled + 1e-3 * stride_map.scale
-    assert np.array_equal(stride_map.state_of(stride_map.snapshots_of(z)), z)
+def test_the_state_is_complete(stride_map):
+    """Everything the map leaves out of z (held inputs, the integrator's step sizes, the
+    counters, energies, the controller's phase) has no effect: a stride from the state a
+    stride ends in, written into the settled walk's snapshots, equals the stride from that
+    end's own snapshots."""
+    first = stride_map(stride_map.settled)
+    into_settled = stride_map(first.z)
+    into_its_own = stride_map(first.z, base=first.snapshots)
+    assert np.max(np.abs((into_settled.z - into_its_own.z) / stride_map.scale)) < 1e-9
+    assert into_settled.indicators == pytest.approx(into_its_own.indicators, abs=1e-9)
 
 
 def test_a_stride_of_the_map_is_the_walks_next_stride(stride_map):
@@ -87,7 +94,7 @@ def test_the_fit_explains_perturbations_it_was_not_fitted_on(stride_map, on_attr
 def test_the_walk_contracts_as_the_multipliers_say(stride_map, on_attractor):
     """The nonlinear map from the attractor and from four random perturbations of it (1e-2
     units an entry, 0.05 in all): two strides leave less than 15 % of the deviation and
-    three less than 5 %, each plus twice the attractor's own width (the jumps: 1.6e-3),
+    three less than 5 %, each plus 1.5 times the attractor's own width (the jumps: 1.6e-3),
     as multipliers of ~0.2 at most do (J is not normal: a single stride can keep 40 %);
     and the fitted ones are all inside the unit circle."""
     z, fit = on_attractor
@@ -99,8 +106,8 @@ def test_the_walk_contracts_as_the_multipliers_say(stride_map, on_attractor):
         for _ in range(3):
             pushed, base = stride_map(pushed).z, stride_map(base).z
             sizes.append(np.linalg.norm((pushed - base) / stride_map.scale))
-        assert sizes[2] < 0.15 * sizes[0] + 2 * width
-        assert sizes[3] < 0.05 * sizes[0] + 2 * width
+        assert sizes[2] < 0.15 * sizes[0] + 1.5 * width
+        assert sizes[3] < 0.05 * sizes[0] + 1.5 * width
     assert max(abs(m) for m in fit.lin.multipliers) < 0.5
 
 
@@ -134,17 +141,31 @@ def test_cli_prints_the_biped_multipliers_as_pairs(capsys, tmp_path):
 
 
 def test_a_biped_system_file_is_its_walk(stride_map, tmp_path, capsys):
-    """The walk's system written to a file gives the same map as --gait biped's; a file
-    without vsaUT-II knees is refused by the command, naming what it needs."""
+    """The walk's system written to a file gives the same map as --gait biped's; files the
+    map would get wrong are refused by the command, naming what it needs: no vsaUT-II knees,
+    a push or a ground step (met again in every stride), the ground not wired to the
+    controller, the phase from the start, a step out of range."""
     path = tmp_path / "biped.json"
     walk_system().to_json(path)
     from_file = BipedStrideMap(load_system(path))
     assert np.array_equal(from_file.settled, stride_map.settled)
     z = stride_map.settled
     assert np.array_equal(from_file(z).indicators, stride_map(z).indicators)
-    system = json.loads(path.read_text())
-    actuator = next(c for c in system["components"] if c["name"] == "actuator")
-    actuator["parameters"]["mode"] = 0
-    path.write_text(json.dumps(system))
-    assert main(["stability", "--system", str(path)]) == 2
-    assert "vsaUT-II" in capsys.readouterr().err
+    original = json.loads(path.read_text())
+
+    def refused(change, message):
+        system = json.loads(json.dumps(original))
+        change(system, {c["name"]: c.setdefault("parameters", {})
+                        for c in system["components"]})
+        path.write_text(json.dumps(system))
+        assert main(["stability", "--system", str(path)]) == 2
+        assert message in capsys.readouterr().err
+
+    refused(lambda s, p: p["actuator"].update(mode=0), "vsaUT-II")
+    refused(lambda s, p: p["plant"].update(push_impulse=1.0, push_time=0.5), "push_impulse")
+    refused(lambda s, p: p["plant"].update(ground_step_height=0.01), "ground_step_height")
+    refused(lambda s, p: s.update(connections=[c for c in s["connections"]
+                                               if c["to"] != "controller.ground_left"]),
+            "plant.ground_left -> controller.ground_left")
+    refused(lambda s, p: p["controller"].update(phase_origin=1), "phase_origin 1")
+    refused(lambda s, p: s.update(step=0.02), "step")
