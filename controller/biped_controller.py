@@ -41,8 +41,9 @@ from plant.component import FINITE, NON_NEGATIVE, between, one_of
 from plant._jit import njit
 from plant.ideal_actuator import U_MAX
 
+from .gait_controller import PHASE_ORIGINS
 from .min_jerk import min_jerk, min_jerk_piece
-from .references import FourierReference, fourier_values, kernel_vector
+from .references import REF_PHASE_ORIGIN, REF_STEP_LENGTH, FourierReference, fourier_values, kernel_vector
 from .stiffness_law import LAW_RANGES, REGIME_OFF, LawParams, law_inputs_on_reference
 
 HIP_DS_MODES = ("free", "hold")
@@ -93,10 +94,17 @@ class BipedControlParams:
     u_min: float | None = None              # default −ζ0
     u_max: float = U_MAX                    # Sec. VII-B: u ∈ [−ζ0, 1000] N m/rad
     mu: float = 1e-3
+    # the reference's phase (controller.gait_controller.PHASE_ORIGINS): x − c_last (the
+    # footfall; the paper's Sec. VI), x from the start (its Sec. III original), or the stance
+    # leg's angle (its Sec. VIII suggestion; a reference fitted on it)
+    phase_origin: str = "footfall"
 
     def __post_init__(self):
         if self.hip_in_ds not in HIP_DS_MODES:
             raise ValueError(f"hip_in_ds must be one of {HIP_DS_MODES}, got {self.hip_in_ds!r}")
+        if self.phase_origin not in PHASE_ORIGINS:
+            raise ValueError(f"phase_origin must be one of {PHASE_ORIGINS}, got "
+                             f"{self.phase_origin!r}")
         a, b, c = self.splits
         if not 0.0 < a < b < c < 1.0:
             raise ValueError(f"splits must satisfy 0 < s1 < s2 < s3 < 1, got {self.splits}")
@@ -137,19 +145,20 @@ class BipedControlOutput:
     regime: int
     h1: float
     h2: float
-    s: float                  # reference phase x − c_last
+    s: float                  # reference phase (x − c_last for the footfall origin)
     steps: int                # touch-downs counted
 
 
 # Layout of BipedControlParams.kernel_data, what the sample kernel reads
 (K_BETA0, K_BETA_RET, K_ALPHA_TD, K_SPLIT1, K_SPLIT2, K_SPLIT3, K_KP_HIP, K_KD_HIP,
  K_FF_INERTIA, K_TAU_MAX, K_HOLD_HIP_IN_DS, K_RHO_TOUCHDOWN_MIN, K_STIFFNESS_CONTROL, K_ZETA0,
- K_U_MAX, K_THETA_TD_REL) = range(16)
+ K_U_MAX, K_THETA_TD_REL, K_PHASE_ORIGIN, K_ANGLE_SCALE) = range(18)
 # Layout of BipedController.state, the controller's whole mutable state; phase 0: not yet
 # initialised
 (S_PHASE, S_STANCE, S_LEADING, S_ALPHA_LO, S_THETA_LO, S_C_LAST, S_S_FOOTFALL,
- S_STEPS) = range(8)
-STATE_SIZE = 8
+ S_STEPS, S_C_FIRST) = range(9)
+STATE_SIZE = 9
+_FOOTFALL, _START, _STANCE_ANGLE = range(3)     # phase origins, in PHASE_ORIGINS order
 #: fields of BipedControlOutput held as integers (the sample kernel writes floats)
 INTEGER_FIELDS = ("phase", "stance_leg", "leading_leg", "regime", "steps")
 
@@ -232,6 +241,25 @@ def _initialise(state, hip_angle, alpha_left, alpha_right, c_left, c_right, cont
         _lift_off(state, hip_angle, alpha_left, alpha_right, stance,
                   PHASE_SS if (contact_left or contact_right) else PHASE_FLIGHT)
         state[S_C_LAST] = _of_leg(stance, c_left, c_right)
+    state[S_C_FIRST] = state[S_C_LAST]
+
+
+@njit(cache=True)
+def reference_phase(k, ref, state, x, y_above_foot):
+    """(s, the phase at the last footfall) of the reference ``ref`` by the phase origin:
+    x − c_last; x − c_first wrapped onto the reference's step (from the start: the step
+    after step as long as the reference's, the paper's original); or the stance-leg angle
+    s = Y (x − c_last)/(y − g_last), Y = L0 sin α0 of the reference (NaN for a hip at or
+    below its foot). The footfall's phase only for the first, where it is known."""
+    origin = int(k[K_PHASE_ORIGIN])
+    if origin == _START and len(ref) > 0:
+        base, length = ref[REF_PHASE_ORIGIN], ref[REF_STEP_LENGTH]
+        return base + (x - state[S_C_FIRST] - base) % length, math.nan
+    if origin == _STANCE_ANGLE:
+        if not y_above_foot > 0.0:
+            return math.nan, math.nan
+        return k[K_ANGLE_SCALE] * (x - state[S_C_LAST]) / y_above_foot, math.nan
+    return x - state[S_C_LAST], state[S_S_FOOTFALL]
 
 
 @njit(cache=True)
@@ -296,7 +324,9 @@ def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle,
     u_left = u_right = 0.0
     regime, h1, h2 = REGIME_OFF, math.nan, math.nan
     c_stance = _of_leg(stance, c_left, c_right)
-    s = x - state[S_C_LAST]
+    last = leading if phase == PHASE_DS else stance         # the foot of the last footfall
+    s, s_footfall = reference_phase(k, ref, state, x,
+                                    y - _of_leg(last, ground_left, ground_right))
     theta_td_rel = k[K_THETA_TD_REL]
     if phase == PHASE_DS:
         rho, theta_ref, dtheta_ref, beta_ref = 1.0, math.nan, 0.0, beta0
@@ -324,13 +354,14 @@ def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle,
             beta_eq_left = beta_ref
         else:
             beta_eq_right = beta_ref
-    if k[K_STIFFNESS_CONTROL] != 0.0 and (phase == PHASE_SS or phase == PHASE_DS):
+    has_phase = s == s      # not NaN (a stance-leg angle with the hip at its foot): law off
+    if has_phase and k[K_STIFFNESS_CONTROL] != 0.0 and (phase == PHASE_SS or phase == PHASE_DS):
         double_support = phase == PHASE_DS      # leg 1 stance/trailing, 2 leading
         c2 = _of_leg(leading, c_left, c_right) if double_support else math.nan
         g2 = _of_leg(leading, ground_left, ground_right) if double_support else math.nan
         u1, u2, regime, h1, h2 = law_inputs_on_reference(
             x, y, vx, vy, c_stance, _of_leg(stance, ground_left, ground_right), c2, g2,
-            double_support, s, state[S_S_FOOTFALL], ref, law)
+            double_support, s, s_footfall, ref, law, k[K_ANGLE_SCALE])
         if stance == LEFT:
             u_left = u1
         else:
@@ -340,8 +371,8 @@ def control_sample(k, ref, law, state, out, x, y, vx, vy, hip_angle, dhip_angle,
                 u_left = u2
             else:
                 u_right = u2
-    elif len(ref) > 0:
-        y_ref, _, _, v_ref, _ = fourier_values(s, state[S_S_FOOTFALL], ref)
+    elif has_phase and len(ref) > 0:
+        y_ref, _, _, v_ref, _ = fourier_values(s, s_footfall, ref)
         h1, h2 = y - y_ref, vx - v_ref
     tau_max = k[K_TAU_MAX]
     tau = min(tau_max, max(-tau_max, tau))
@@ -375,20 +406,25 @@ class BipedController:
     def __post_init__(self):
         if self.params.stiffness_control and self.reference is None:
             raise ValueError("stiffness control needs a reference")
-        if self.reference is not None and self.reference.angle_phase:
-            raise ValueError("the biped's reference must be on the forward position (its "
-                             "phase is x - c_last); this one is on the stance-leg angle")
+        angle = self.params.phase_origin == "stance_angle"
+        if self.reference is not None and self.reference.angle_phase != angle:
+            raise ValueError(f"the reference is on the "
+                             f"{'stance-leg angle' if self.reference.angle_phase else 'forward position'}"
+                             f", the controller's phase is {self.params.phase_origin!r}")
         p = self.params
         self._law = p.law()
         self._kernel_params = kernel_vector([
             p.beta0, p.beta_ret, p.alpha_td, *p.splits, p.kp_hip, p.kd_hip, p.ff_inertia,
             p.tau_max, float(p.hip_in_ds == "hold"), p.rho_touchdown_min,
-            float(p.stiffness_control), p.zeta0, p.u_max, p.theta_td_rel])
+            float(p.stiffness_control), p.zeta0, p.u_max, p.theta_td_rel,
+            float(PHASE_ORIGINS.index(p.phase_origin)),
+            0.0 if self.reference is None else self.reference.angle_scale])
         self._reference_data = (kernel_vector(()) if self.reference is None
                                 else self.reference.kernel_data)
         self.state = np.zeros(STATE_SIZE)
         self.state[S_STANCE], self.state[S_LEADING] = LEFT, -1
         self.state[S_ALPHA_LO:S_STEPS] = math.nan
+        self.state[S_C_FIRST] = math.nan
 
     def __copy__(self):
         twin = object.__new__(BipedController)
@@ -427,6 +463,7 @@ class BipedController:
         state[S_PHASE], state[S_STANCE], state[S_LEADING] = PHASE_SS, stance, -1
         state[S_ALPHA_LO], state[S_THETA_LO], state[S_C_LAST] = alpha_lo, theta_lo, c_stance
         state[S_S_FOOTFALL] = math.nan
+        state[S_C_FIRST] = c_stance
 
     def update(self, v: Mapping[str, float]) -> BipedControlOutput:
         """Commands at this sample from the plant outputs ``v`` (see ``INPUT_NAMES``);

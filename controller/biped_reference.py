@@ -29,9 +29,12 @@ class StepData:
     alpha_td: float
 
 
-def fit_step_reference(step: StepData, harmonics: int = REFERENCE_HARMONICS) -> tuple:
+def fit_step_reference(step: StepData, harmonics: int = REFERENCE_HARMONICS,
+                       angle_phase: bool = False) -> tuple:
     """Fourier reference (eq. 11) of one (non-periodic) step in θ = (s − s_td)/L_g ∈ [0, 1),
-    by least squares. Height: closed by removing the linear trend that joins its end to its
+    by least squares; with ``angle_phase`` on the stance-leg angle's phase s = Y (x − c)/y,
+    Y = L0 sin α_td (``controller.references.phase_of``; equal to x − c at the touch-down),
+    L_g then the phase the step spans (its end extrapolated to the next footfall). Height: closed by removing the linear trend that joins its end to its
     start, f_p(θ) = f(θ) − Δf (θ − ½), Δf = f(end) − f(start) (the mean is kept): y is
     continuous at touch-down, so the reference is periodic. Speed: ẋ drops within ≈ 7 ms of
     the footfall (the impact), which a periodic series can only smear over both sides of it;
@@ -41,8 +44,17 @@ def fit_step_reference(step: StepData, harmonics: int = REFERENCE_HARMONICS) -> 
     (``controller.references.fit_series_with_impact``), so ẋ* drops by J there
     (``FourierReference.v_jump``; the phase is clamped to the step). Returns (reference,
     report): the series' error against the data it fits and against the raw step."""
-    theta = (step.s - step.s_td) / step.step_length
-    rep = {"harmonics": harmonics, "samples": len(theta)}
+    # FourierReference's phase origin is s_td = −L0 cos α0: use the measured touch-down
+    # (s_td = x − c = −L_td cos α_td for a measured step; L0 chosen so that it holds exactly)
+    L0 = -step.s_td / math.cos(step.alpha_td)
+    phase, length = step.s, step.step_length
+    if angle_phase:
+        phase = L0 * math.sin(step.alpha_td) * step.s / step.y
+        forward = (step.s - step.s_td) / step.step_length       # 1 at the next footfall
+        end = phase[-1] + (phase[-1] - phase[-2]) * (1.0 - forward[-1]) / (forward[-1] - forward[-2])
+        length = float(end - step.s_td)
+    theta = (phase - step.s_td) / length
+    rep = {"harmonics": harmonics, "samples": len(theta), "phase_length": length}
     X = design_matrix(theta, harmonics)
     # height: end value extrapolated one sample past the last (the next footfall is at θ = 1)
     y_end = step.y[-1] + (step.y[-1] - step.y[-2]) * (1.0 - theta[-1]) / (theta[-1] - theta[-2])
@@ -60,13 +72,10 @@ def fit_step_reference(step: StepData, harmonics: int = REFERENCE_HARMONICS) -> 
         rep[f"{key}_mean"] = float(np.mean(raw))
     rep.update(y_closing_jump=float(y_jump), vx_impact_jump=v_jump, vx_impact_phase=theta_j,
                vx_impact_width=width)
-    # FourierReference's phase origin is s_td = −L0 cos α0: use the measured touch-down
-    # (s_td = x − c = −L_td cos α_td for a measured step; L0 chosen so that it holds exactly)
-    L0 = -step.s_td / math.cos(step.alpha_td)
-    ref = FourierReference(cy, cv, step.step_length, step.alpha_td, L0,
+    ref = FourierReference(cy, cv, length, step.alpha_td, L0,
                            rep["y_fit_error_max"], rep["vx_fit_error_max"], "biped",
                            v_jump=v_jump, v_jump_phase=theta_j, v_jump_width=width,
-                           clamp_phase=True)
+                           clamp_phase=True, angle_phase=angle_phase)
     rep.update(step_length=step.step_length, s_td=step.s_td,
                alpha_td_deg=math.degrees(step.alpha_td))
     return ref, rep

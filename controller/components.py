@@ -265,7 +265,8 @@ BIPED_COMMANDS = [  # (output, BipedControlOutput field, unit, description)
     ("rho", "rho", "1", "step parameter rho, eq. (21)"),
     ("theta_ref", "theta_ref", "rad", "hip angle reference, eq. (22)"),
     ("beta_ref", "beta_ref", "rad", "swing knee reference, eq. (23)"),
-    ("h1", "h1", "m", "height error, eq. (16)"), ("h2", "h2", "m/s", "speed error")]
+    ("h1", "h1", "m", "height error, eq. (16)"), ("h2", "h2", "m/s", "speed error"),
+    ("ref_phase", "s", "m", "the reference's phase s by phase_origin (0: x - c_last)")]
 BIPED_INTEGERS = [
     ("ctrl_phase", "phase", "phase seen by the controller: 1 SS, 2 DS, 3 flight"),
     ("ctrl_stance", "stance_leg", "stance (SS) / trailing (DS) leg, 0 left 1 right"),
@@ -305,6 +306,10 @@ class BipedControllerComponent(SampledController):
                 "false: constant knee stiffness zeta0 (biped-passive)", True),
         integer("hip_in_ds", PARAMETER, "hip in double support: 0 free (no torque), 1 hold", 1,
                 valid=HIP_IN_DS_RANGE),
+        integer("phase_origin", PARAMETER, "the reference's phase: 0 x - c_last (the last "
+                "footfall), 1 x from the start wrapped onto the reference's step, 2 the "
+                "stance-leg angle (a reference fitted on it, angle_phase)", 0,
+                valid=PHASE_ORIGIN_RANGE),
         string("reference", PARAMETER, "gait reference of the stiffness law: JSON of a "
                "FourierReference; empty: the one vskwalk biped-passive writes with its "
                "defaults (shipped)", ""),
@@ -319,9 +324,15 @@ class BipedControllerComponent(SampledController):
 
     def validate(self):
         """The cross-parameter checks (each parameter's own Range is checked before) and the
-        reference."""
-        self._params()
-        self._reference()
+        reference, which must be on the phase ``phase_origin`` takes."""
+        params, reference = self._params(), self._reference()
+        angle = params.phase_origin == "stance_angle"
+        if reference is not None and reference.angle_phase != angle:
+            raise ParameterError(
+                f"parameters reference and phase_origin: the reference is on the "
+                f"{'stance-leg angle' if reference.angle_phase else 'forward position'}, "
+                f"phase_origin {self['phase_origin']} ({params.phase_origin}) needs one on "
+                f"the {'stance-leg angle' if angle else 'forward position'}")
 
     def build(self):
         self._sample = np.empty(OUTPUT_SIZE)   # written by each sample, published at once
@@ -352,7 +363,8 @@ class BipedControllerComponent(SampledController):
         return BipedControlParams(kp_hip=self["kp_hip"], kd_hip=self["kd_hip"], mu=self["mu"],
                                   eps=self["eps"], zeta0=self["zeta0"],
                                   stiffness_control=self["stiffness_control"],
-                                  hip_in_ds=HIP_DS_MODES[self["hip_in_ds"]])
+                                  hip_in_ds=HIP_DS_MODES[self["hip_in_ds"]],
+                                  phase_origin=PHASE_ORIGINS[self["phase_origin"]])
 
     def _reference(self):
         """The gait reference (None without stiffness control); ParameterError naming
@@ -364,9 +376,6 @@ class BipedControllerComponent(SampledController):
                          read_reference_file(DEFAULT_BIPED_REFERENCE))
         except ParameterError as error:
             raise ParameterError(f"parameter reference: {error}") from None
-        if reference.angle_phase:
-            raise ParameterError("parameter reference: angle_phase must be false (the biped "
-                                 "controller's phase is the forward position)")
         return reference
 
 

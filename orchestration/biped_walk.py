@@ -19,6 +19,7 @@ import numpy as np
 
 from controller.biped_controller import HIP_DS_MODES, INPUT_NAMES, BipedControlParams, swing_posture
 from controller.biped_reference import REFERENCE_HARMONICS, fit_step_reference
+from controller.gait_controller import PHASE_ORIGINS
 from controller.references import FourierReference, reference_record
 from plant.biped_model import BipedParams
 from plant.biped_start import PASSIVE_START, Start, vlo_stance, vlo_state
@@ -75,9 +76,10 @@ def run_passive(stop_time: float = PASSIVE_STOP, start: Start = PASSIVE_START,
 
 
 def passive_reference(passive: CosimResult, index: int = REFERENCE_STEP,
-                      harmonics: int = REFERENCE_HARMONICS):
-    """(FourierReference, fit report) of step ``index`` of a passive run."""
-    return fit_step_reference(extract_step(passive.data, index), harmonics)
+                      harmonics: int = REFERENCE_HARMONICS, angle_phase: bool = False):
+    """(FourierReference, fit report) of step ``index`` of a passive run (``angle_phase``:
+    on the stance-leg angle)."""
+    return fit_step_reference(extract_step(passive.data, index), harmonics, angle_phase)
 
 
 def run_walk(reference: FourierReference, stop_time: float = WALK_STOP,
@@ -122,7 +124,9 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
                 "hip_in_ds": HIP_DS_MODES.index(control.hip_in_ds), "kp_hip": control.kp_hip,
                 "kd_hip": control.kd_hip, "zeta0": control.zeta0,
                 "start_alpha_lo": start.alpha_lo, "start_theta_lo": start.theta_lo,
-                "start_c_stance": start.x0, "reference": reference_json(reference)}},
+                "start_c_stance": start.x0, "reference": reference_json(reference),
+                **({"phase_origin": PHASE_ORIGINS.index(control.phase_origin)}
+                   if control.phase_origin != "footfall" else {})}},
             {"name": "actuator", "fmu": "KneeActuator.fmu", "parameters": {
                 "zeta0": control.zeta0, "zeta_min": 0.0, "zeta_max": zmax,
                 "mode": 0 if vsa is None else 1,
@@ -150,7 +154,8 @@ def start_state(params: BipedParams, control: BipedControlParams, start: Start) 
 
 
 # BipedControlParams fields the BipedController FMU has parameters for
-CONTROLLER_FMU_FIELDS = ("stiffness_control", "mu", "eps", "hip_in_ds", "kp_hip", "kd_hip", "zeta0")
+CONTROLLER_FMU_FIELDS = ("stiffness_control", "mu", "eps", "hip_in_ds", "kp_hip", "kd_hip", "zeta0",
+                         "phase_origin")
 
 
 def _check_controller_fmu_takes(control: BipedControlParams) -> None:

@@ -384,16 +384,16 @@ def cmd_robustness(args):
     if args.disturbance is None:
         args.disturbance = list(BIPED_DISTURBANCES if args.gait == BIPED else DISTURBANCES)
     if args.gait == BIPED:
-        if args.phase_origin is not None:
-            raise ParameterError("--phase-origin is a setting of the S-SLIP's controller; "
-                                 "the biped's is not mapped")
         unmapped = sorted(set(args.disturbance) - set(BIPED_DISTURBANCES))
         if unmapped:
             raise ParameterError(f"--disturbance {' '.join(unmapped)}: the biped walk is "
                                  f"mapped for {' '.join(BIPED_DISTURBANCES)}")
-    walk = one_gait(args, Walk)
-    if args.phase_origin is not None and PHASE_ORIGINS.index(args.phase_origin) != 0:
-        walk = walk.with_controller(phase_origin=PHASE_ORIGINS.index(args.phase_origin))
+    if args.gait == BIPED and args.system is None:
+        walk = Walk.of_biped(args.phase_origin or "footfall")
+    else:
+        walk = one_gait(args, Walk)
+        if args.phase_origin is not None and PHASE_ORIGINS.index(args.phase_origin) != 0:
+            walk = walk.with_controller(phase_origin=PHASE_ORIGINS.index(args.phase_origin))
     check_output_dir("--output", args.output)
     magnitudes = np.linspace(-args.push_max, args.push_max, args.n_magnitude)
     phases = np.arange(args.n_phase) / args.n_phase

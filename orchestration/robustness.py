@@ -157,18 +157,25 @@ class Walk:
         return cls.of_system(gait_system(Gait.of(name)), f"{name} gait")
 
     @classmethod
-    def of_biped(cls) -> "Walk":
+    def of_biped(cls, phase_origin: str = "footfall") -> "Walk":
         """``vskwalk biped-walk``'s system (the Sec. VI controller with its default
         reference, vsaUT-II knees) walking from its start; the gait to keep is its own
         settled walk (a left and a right step differ: per-leg VLO targets, the mean of
-        BIPED_TARGET_VLOS VLOs each after BIPED_SETTLE s, in-process)."""
+        BIPED_TARGET_VLOS VLOs each after BIPED_SETTLE s, in-process). ``phase_origin``
+        (controller.gait_controller.PHASE_ORIGINS): the controller's phase; for the
+        stance-leg angle the reference is fitted on it from the same passive step as the
+        default one."""
         from controller.components import DEFAULT_BIPED_REFERENCE
         from controller.references import read_reference_file
         from plant.biped_model import BipedParams
-        from .biped_walk import VSA_WALK, WALK_CONTROL, biped_system
-        reference = read_reference_file(DEFAULT_BIPED_REFERENCE)
+        from .biped_walk import (VSA_WALK, WALK_CONTROL, biped_system, passive_reference,
+                                 run_passive)
+        control = dataclasses.replace(WALK_CONTROL, phase_origin=phase_origin)
+        reference = (passive_reference(run_passive(), angle_phase=True)[0]
+                     if phase_origin == "stance_angle"
+                     else read_reference_file(DEFAULT_BIPED_REFERENCE))
         horizon = BIPED_SETTLE + 2 * BIPED_TARGET_VLOS * 0.8 + 1.0
-        system = biped_system(WALK_CONTROL, reference, horizon, vsa=VSA_WALK)
+        system = biped_system(control, reference, horizon, vsa=VSA_WALK)
         result = run(system, None, stop_time=horizon, backend="local")
         if result.stop_reason != "stop_time":
             raise RuntimeError(f"the undisturbed biped walk ended early: "
@@ -179,7 +186,8 @@ class Walk:
         for leg in (0, 1):
             mine = settled[settled["stance"] == leg][:BIPED_TARGET_VLOS]
             targets.append((float(np.mean(mine["y"])), float(np.mean(mine["vx"]))))
-        return cls("biped walk", system.to_dict(), (targets[0][0], targets[1][0]),
+        name = "biped walk" + ("" if phase_origin == "footfall" else f", phase {phase_origin}")
+        return cls(name, system.to_dict(), (targets[0][0], targets[1][0]),
                    (targets[0][1], targets[1][1]), float(np.mean(np.diff(settled["time"]))),
                    BipedParams().m_total, WALK_CONTROL.zeta0, kind=BIPED)
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from controller.biped_controller import (
+    S_C_LAST,
     BipedController,
     BipedControlParams,
     retraction,
@@ -275,3 +276,54 @@ def test_stiffness_law_compiled_equals_plain_python_to_the_bit(tmp_path):
     assert outputs_without_numba(biped_outputs, case, tmp_path) == compiled
     assert {out["phase"] for out in compiled} == {PHASE_SS, PHASE_DS}
     assert {out["regime"] for out in compiled} == {1, 2, 3} and compiled[-1]["steps"] == 4
+
+
+def _step_reference(angle_phase=False):
+    from controller.biped_reference import StepData, fit_step_reference
+    s = np.linspace(-0.27, 0.25, 300)
+    step = StepData(s, 0.97 + 0.01 * np.cos(np.pi * s / 0.26), 0.8 + 0 * s, -0.27, 0.52,
+                    74 * DEG)
+    return fit_step_reference(step, 4, angle_phase)[0]
+
+
+def test_the_phase_origins_give_the_reference_phase_they_name():
+    """s by phase origin, against its definition: x − c_last (footfall); x − c_first wrapped
+    onto the reference's step (start: one step on, the same phase as at the start); the
+    stance-leg angle's Y (x − c_last)/(y − g) with Y = L0 sin α_td (angle), equal to x − c at
+    the touch-down; and the law gets the same reference values either way where they agree."""
+    forward, angle = _step_reference(), _step_reference(angle_phase=True)
+    assert angle.angle_scale == pytest.approx(angle.L0 * math.sin(angle.alpha0))
+    outputs = {}
+    for origin, ref in (("footfall", forward), ("start", forward), ("stance_angle", angle)):
+        c = BipedController(BipedControlParams(phase_origin=origin), ref)
+        c.start_single_support(LEFT, 75 * DEG, -28.3 * DEG, 0.3)
+        outputs[origin] = c.update(sensors(alpha_l=90 * DEG, x=0.32, c_l=0.3))
+        c.state[S_C_LAST] = 0.3 + 2 * forward.step_length   # two steps on (as if walked)
+        outputs[origin + " later"] = c.update(sensors(alpha_l=90 * DEG,
+                                                     x=0.32 + 2 * forward.step_length,
+                                                     c_l=0.3 + 2 * forward.step_length))
+    assert outputs["footfall"].s == pytest.approx(0.02)
+    assert outputs["start"].s == pytest.approx(0.02)
+    assert outputs["start later"].s == pytest.approx(0.02)     # wrapped by two steps
+    assert outputs["footfall"].u_left == pytest.approx(outputs["start"].u_left)
+    assert outputs["stance_angle"].s == pytest.approx(angle.angle_scale * 0.02 / 0.98)
+    with pytest.raises(ValueError, match="phase_origin"):
+        BipedControlParams(phase_origin="heel")
+    with pytest.raises(ValueError, match="forward position"):
+        BipedController(BipedControlParams(phase_origin="stance_angle"), forward)
+
+
+def test_an_angle_reference_fits_its_step_as_the_forward_one_does():
+    """The step's samples seen on the stance-leg angle's phase: the fit spans the step (θ from
+    0 at the touch-down to 1 at the next footfall) and reproduces y there."""
+    from controller.biped_reference import StepData, fit_step_reference
+    s = np.linspace(-0.27, 0.25, 300)
+    y = 0.97 + 0.01 * np.cos(np.pi * s / 0.26)
+    step = StepData(s, y, 0.8 + 0 * s, -0.27, 0.52, 74 * DEG)
+    angle, report = fit_step_reference(step, 10, angle_phase=True)
+    phase = angle.angle_scale * s / y
+    assert phase[0] == pytest.approx(angle.s_td, rel=0.02)
+    assert (phase[-1] - angle.s_td) / angle.step_length == pytest.approx(
+        (s[-1] - s[0]) / 0.52, rel=0.02)
+    assert max(abs(angle.evaluate(p)[0] - yy) for p, yy in zip(phase, y)) < 2e-3
+    assert report["y_fit_error_max"] < 2e-3

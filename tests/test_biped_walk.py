@@ -298,3 +298,23 @@ def test_the_vlo_indicator_rises_at_the_walks_vlos():
     read_off = [t for t, _ in vlo_times(result.data)]
     assert len(read_off) >= 6 and located[0] < 1e-8
     assert located == pytest.approx(read_off, abs=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("origin", ["start", "stance_angle"])
+def test_each_phase_origin_walks(passive, origin):
+    """The walk with the reference's phase from the start (the paper's original) or on the
+    stance-leg angle (its Sec. VIII suggestion; the reference fitted on that phase from the
+    same passive step): 20 s without a fall, at the footfall walk's speed within 5 %, and the
+    controller's phase is the one asked for (differs from x − c_last)."""
+    reference, _ = passive_reference(passive, angle_phase=origin == "stance_angle")
+    control = dataclasses.replace(bw.WALK_CONTROL, phase_origin=origin)
+    walked = run_walk(reference, 20.0, control=control, vsa=bw.VSA_WALK)
+    assert walked.completed, walked.stop_description()
+    summary = summarize(walked)
+    assert summary["speed_mean"] == pytest.approx(0.665, rel=0.05)
+    d = walked.data
+    c_last = np.where(d["controller.ctrl_stance"] == 0, d["plant.c_left"], d["plant.c_right"])
+    single = d["plant.phase"] == 1
+    phase = d["controller.ref_phase"][single]
+    assert np.max(np.abs(phase - (d["plant.x"] - c_last)[single])) > 1e-3

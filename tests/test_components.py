@@ -265,3 +265,21 @@ def test_a_biped_controller_pickles_through_its_constructor():
     ours, theirs = copy.copy(controller).update_from(*inputs), twin.update_from(*inputs)
     assert np.array_equal(np.array(list(vars(ours).values()), float),
                           np.array(list(vars(theirs).values()), float), equal_nan=True)
+
+
+def test_a_biped_controller_refuses_a_reference_of_another_phase():
+    """phase_origin 2 (the stance-leg angle) with the shipped forward-position reference:
+    refused at initialisation naming both parameters; 1 (from the start) takes it."""
+    from controller.components import BipedControllerComponent
+    from plant.component import ParameterError
+    for origin, refused in ((2, True), (1, False)):
+        c = BipedControllerComponent()
+        index = BipedControllerComponent.index["phase_origin"]
+        c.set((index,), (origin,), "Integer")
+        c.setup(0.0)
+        if refused:
+            with pytest.raises(ParameterError, match="reference and phase_origin"):
+                c.initialize()
+        else:
+            c.initialize()
+            assert c.controller.params.phase_origin == "start"

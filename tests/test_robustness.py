@@ -261,7 +261,8 @@ def test_the_stance_angle_phase_walks_through_the_fmus_and_switches_gaits(numba_
               {"disturbance": "step", "magnitude": -0.05, "phase": math.nan}]
     rows = robustness_map(walk, cases_, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
                           workers=2)
-    assert [r["outcome"] for r in rows] == ["recovered", "recovered"]
+    assert {float(r["magnitude"]): r["outcome"] for r in rows} == {0.0: "recovered",
+                                                                    1.0: "recovered"}
     from orchestration import gait_switch as gs
     from orchestration.master import run
     from orchestration.system import load_system
@@ -304,6 +305,25 @@ def test_the_biped_walk_is_mapped_through_the_fmus(numba_fmus, tmp_path):
                  str(tmp_path / "x")]) == 2
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("origin", ["start", "stance_angle"])
+def test_the_biped_walk_is_mapped_with_each_phase_origin(numba_fmus, tmp_path, origin):
+    """--phase-origin for the biped: the walk's controller takes the phase (and, on the
+    stance-leg angle, a reference fitted on it), its targets are its own settled walk's, and
+    a small push is recovered from through the FMUs."""
+    from controller.gait_controller import PHASE_ORIGINS
+    walk = Walk.of_biped(origin)
+    controller = next(c for c in walk.system["components"] if c["name"] == "controller")
+    assert controller["parameters"]["phase_origin"] == PHASE_ORIGINS.index(origin)
+    assert (json.loads(controller["parameters"]["reference"]).get("angle_phase", False)
+            == (origin == "stance_angle"))
+    cases_ = [{"disturbance": "push", "magnitude": m, "phase": 0.0} for m in (0.0, 1.0)]
+    rows = robustness_map(walk, cases_, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
+                          workers=2)
+    assert {float(r["magnitude"]): r["outcome"] for r in rows} == {0.0: "recovered",
+                                                                    1.0: "recovered"}
+
+
 def test_a_step_needs_the_ground_heights_wired_to_the_controller():
     """Unconnected, the controller's ground inputs stay 0 and it would measure heights above
     the old ground: the map refuses, naming the connections."""
@@ -321,8 +341,9 @@ def test_a_step_needs_the_ground_heights_wired_to_the_controller():
 
 def test_loops_that_cannot_run_a_reference_refuse_it(paper_params):
     """The compiled loop and the continuous-time one run the forward phase from the last
-    footfall only; the biped controller the forward phase: a stance-leg-angle reference or
-    another phase origin is refused, not run as something else."""
+    footfall only; the biped controller a reference on the phase its phase_origin names: a
+    stance-leg-angle reference or another phase origin is refused, not run as something
+    else."""
     from controller.biped_controller import BipedController
     from controller.gait_controller import GaitSchedule, StiffnessController
     from controller.references import SLOW_GAIT, reference_for
