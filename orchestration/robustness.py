@@ -560,5 +560,7 @@ def _edges(centres) -> np.ndarray:
 
 
 def _legend(ax, plt, colours) -> None:
+    """The outcomes' colours; the last one also shows cases that failed (an error row)."""
     handles = [plt.Rectangle((0, 0), 1, 1, color=colours(i)) for i in range(len(OUTCOMES))]
-    ax.legend(handles, OUTCOMES, fontsize=7, loc="upper right")
+    labels = [*OUTCOMES[:-1], f"{OUTCOMES[-1]} or error"]
+    ax.legend(handles, labels, fontsize=7, loc="upper right")
