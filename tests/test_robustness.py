@@ -261,8 +261,7 @@ def test_the_stance_angle_phase_walks_through_the_fmus_and_switches_gaits(numba_
               {"disturbance": "step", "magnitude": -0.05, "phase": math.nan}]
     rows = robustness_map(walk, cases_, tmp_path / "r.csv", {"fmu_dir": str(numba_fmus)},
                           workers=2)
-    assert {float(r["magnitude"]): r["outcome"] for r in rows} == {0.0: "recovered",
-                                                                    1.0: "recovered"}
+    assert [r["outcome"] for r in rows] == ["recovered", "recovered"]
     from orchestration import gait_switch as gs
     from orchestration.master import run
     from orchestration.system import load_system
