@@ -179,6 +179,7 @@ def test_the_map_is_the_same_on_a_local_dask_cluster(numba_fmus, tmp_path):
     assert (tmp_path / "p.csv").read_bytes() == (tmp_path / "d.csv").read_bytes()
 
 
+@pytest.mark.slow
 def test_a_users_system_file_is_mapped_as_its_gait(numba_fmus, tmp_path, capsys):
     """A system file of the fast gait (written from the shipped one) gives the rows the
     --gait fast map gives; a system that switches gaits is refused."""

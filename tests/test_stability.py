@@ -115,6 +115,7 @@ def test_cli_prints_the_multipliers_as_pairs(capsys, tmp_path):
     assert (tmp_path / "stability_convergence.png").stat().st_size > 0
 
 
+@pytest.mark.slow
 def test_a_users_system_file_is_its_gait(tmp_path):
     """The shipped slow-gait system written to a file gives the multipliers of --gait slow;
     changing a gain in the file changes them."""
