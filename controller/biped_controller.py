@@ -43,7 +43,8 @@ from plant.ideal_actuator import U_MAX
 
 from .gait_controller import PHASE_ORIGINS
 from .min_jerk import min_jerk, min_jerk_piece
-from .references import REF_PHASE_ORIGIN, REF_STEP_LENGTH, FourierReference, fourier_values, kernel_vector
+from .references import (REF_PHASE_ORIGIN, REF_STEP_LENGTH, FourierReference, fourier_values,
+                         kernel_vector, phase_mismatch)
 from .stiffness_law import LAW_RANGES, REGIME_OFF, LawParams, law_inputs_on_reference
 
 HIP_DS_MODES = ("free", "hold")
@@ -246,7 +247,8 @@ def _initialise(state, hip_angle, alpha_left, alpha_right, c_left, c_right, cont
 
 @njit(cache=True)
 def reference_phase(k, ref, state, x, y_above_foot):
-    """(s, the phase at the last footfall) of the reference ``ref`` by the phase origin:
+    """(s, the phase at the last footfall) of the reference ``ref`` (the phase of eq. (11))
+    by the phase origin:
     x − c_last; x − c_first wrapped onto the reference's step (from the start: the step
     after step as long as the reference's, the paper's original); or the stance-leg angle
     s = Y (x − c_last)/(y − g_last), Y = L0 sin α0 of the reference (NaN for a hip at or
@@ -406,11 +408,8 @@ class BipedController:
     def __post_init__(self):
         if self.params.stiffness_control and self.reference is None:
             raise ValueError("stiffness control needs a reference")
-        angle = self.params.phase_origin == "stance_angle"
-        if self.reference is not None and self.reference.angle_phase != angle:
-            raise ValueError(f"the reference is on the "
-                             f"{'stance-leg angle' if self.reference.angle_phase else 'forward position'}"
-                             f", the controller's phase is {self.params.phase_origin!r}")
+        if self.reference is not None and phase_mismatch(self.reference, self.params.phase_origin):
+            raise ValueError(phase_mismatch(self.reference, self.params.phase_origin))
         p = self.params
         self._law = p.law()
         self._kernel_params = kernel_vector([

@@ -326,13 +326,10 @@ class BipedControllerComponent(SampledController):
         """The cross-parameter checks (each parameter's own Range is checked before) and the
         reference, which must be on the phase ``phase_origin`` takes."""
         params, reference = self._params(), self._reference()
-        angle = params.phase_origin == "stance_angle"
-        if reference is not None and reference.angle_phase != angle:
-            raise ParameterError(
-                f"parameters reference and phase_origin: the reference is on the "
-                f"{'stance-leg angle' if reference.angle_phase else 'forward position'}, "
-                f"phase_origin {self['phase_origin']} ({params.phase_origin}) needs one on "
-                f"the {'stance-leg angle' if angle else 'forward position'}")
+        why = "" if reference is None else references.phase_mismatch(reference, params.phase_origin)
+        if why:
+            raise ParameterError(f"parameters reference and phase_origin "
+                                 f"{self['phase_origin']}: {why}")
 
     def build(self):
         self._sample = np.empty(OUTPUT_SIZE)   # written by each sample, published at once

@@ -24,7 +24,7 @@ from plant.codes import LEFT, PHASE_DS, PHASE_SS
 from plant.component import FINITE, Range, one_of
 
 from .plain_state import PlainState
-from .references import FourierReference, blend
+from .references import FourierReference, blend, phase_mismatch
 from .stiffness_law import REGIME_OFF, LawParams, law_inputs_on_reference
 
 SWITCH_METHODS = ("blend", "abrupt")
@@ -132,12 +132,9 @@ class StiffnessController(PlainState):
         if self.phase_origin not in PHASE_ORIGINS:
             raise ValueError(f"phase_origin must be one of {PHASE_ORIGINS}, got "
                              f"{self.phase_origin!r}")
-        angle = self.phase_origin == "stance_angle"
         for ref in self.schedule.references:
-            if ref.angle_phase != angle:
-                raise ValueError(f"reference {ref.name!r} is fitted on the "
-                                 f"{'stance-leg angle' if ref.angle_phase else 'forward position'}"
-                                 f", the controller's phase is {self.phase_origin!r}")
+            if phase_mismatch(ref, self.phase_origin):
+                raise ValueError(phase_mismatch(ref, self.phase_origin))
 
     def weight(self, blend_k=None) -> float:
         """Weight of the next gait after k footfalls of the blend (default: the current k)."""

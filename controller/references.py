@@ -168,6 +168,18 @@ class FourierReference:
         return fourier_values(s, s_footfall, self.kernel_data)
 
 
+def phase_mismatch(reference: "FourierReference", phase_origin: str) -> str:
+    """Why ``reference`` cannot run under the controller phase ``phase_origin`` ("" if it
+    can): the stance-leg angle needs a reference fitted on it, the other origins one on the
+    forward position."""
+    if reference.angle_phase == (phase_origin == "stance_angle"):
+        return ""
+    names = {True: "stance-leg angle", False: "forward position"}
+    return (f"reference {reference.name!r} is on the {names[reference.angle_phase]}, the "
+            f"controller's phase {phase_origin!r} needs one on the "
+            f"{names[not reference.angle_phase]}")
+
+
 def phase_of(x: float, y: float, c_last: float, g_last: float, angle_scale: float) -> float:
     """The reference phase s at hip (x, y), the last footfall at (c_last, g_last): x − c_last,
     or with ``angle_scale`` Y > 0 the stance-leg angle's Y tan φ = Y (x − c_last)/(y − g_last)."""

@@ -59,15 +59,15 @@ from controller.biped_controller import S_ALPHA_LO, S_C_LAST, S_S_FOOTFALL, S_TH
 from plant import biped_model as bm
 from plant.biped import O_EV_VLO, O_PHASE, O_STANCE
 from plant.biped_model import H_EVENT, H_S, H_T, IBE, ITH, IX, IY, IZ, NQ
-from plant.codes import LEFT, PHASE_SS
+from plant.codes import LEFT, LEGS, PHASE_SS
 from plant.vsa import (STATE_BETA_EQ, STATE_BETA_EQ_RATE, STATE_PIVOT, STATE_PIVOT_RATE,
                        STATE_TIME)
 
 from .local import LocalBackend, LocalInstance
 from .master import run
 from .robustness import BIPED_STEP_EDGE
-from .stability import GSN_STEPS, Linearisation, StabilityError, gait_sensitivity_norm, pairs
-from .stability import _norm_of_responses
+from .stability import (GSN_STEPS, Linearisation, StabilityError, gait_sensitivity_norm,
+                        norm_of_responses, pairs)
 from .system import EventSpec, system_from_dict
 
 VLO_EVENT = EventSpec("plant", "ev_vlo", 1)
@@ -83,24 +83,23 @@ VLO_TOL = 1e-6           # m: |ev_vlo| at a VLO's located point (a jump lands fa
 
 # the state: (component, where in its snapshot, unit kind) per entry; "plant" indexes hs,
 # "actuator" the VSA state, "controller" the controller's state vector
-_LEGS = (0, 1)
 STATE = (
     [("plant", H_S + IY, "length", "y")]
-    + [("plant", H_S + ITH + i, "angle", f"theta_{leg}") for i, leg in zip(_LEGS, ("left", "right"))]
-    + [("plant", H_S + IBE + i, "angle", f"beta_{leg}") for i, leg in zip(_LEGS, ("left", "right"))]
+    + [("plant", H_S + ITH + i, "angle", f"theta_{leg}") for i, leg in enumerate(LEGS)]
+    + [("plant", H_S + IBE + i, "angle", f"beta_{leg}") for i, leg in enumerate(LEGS)]
     + [("plant", H_S + NQ + IX, "speed", "vx"), ("plant", H_S + NQ + IY, "speed", "vy")]
     + [("plant", H_S + NQ + ITH + i, "rate", f"dtheta_{leg}")
-       for i, leg in zip(_LEGS, ("left", "right"))]
+       for i, leg in enumerate(LEGS)]
     + [("plant", H_S + NQ + IBE + i, "rate", f"dbeta_{leg}")
-       for i, leg in zip(_LEGS, ("left", "right"))]
+       for i, leg in enumerate(LEGS)]
     + [("plant", H_S + IZ + i, "stick", f"stick_elongation_{leg}")
-       for i, leg in zip(_LEGS, ("left", "right"))]
+       for i, leg in enumerate(LEGS)]
     + [("actuator", base + i, kind, f"{name}_{leg}")
        for base, kind, name in ((STATE_PIVOT, "pivot", "pivot"),
                                 (STATE_PIVOT_RATE, "pivot_rate", "pivot_rate"),
                                 (STATE_BETA_EQ, "angle", "vsa_beta_eq"),
                                 (STATE_BETA_EQ_RATE, "rate", "vsa_beta_eq_rate"))
-       for i, leg in zip(_LEGS, ("left", "right"))]
+       for i, leg in enumerate(LEGS)]
     + [("controller", S_ALPHA_LO, "angle", "alpha_lo"),
        ("controller", S_THETA_LO, "angle", "theta_lo"),
        ("controller", S_C_LAST, "length", "c_last_minus_x"),
@@ -373,11 +372,12 @@ class Fit:
     gain: np.ndarray
 
 
-def responses(step_map: BipedStrideMap, z, delta: float, samples: int, seed: int):
+def responses(step_map: BipedStrideMap, z, delta: float, samples: int, seed: int,
+              centre: Stride | None = None):
     """(inputs, responses, their units): ``samples`` pairs of opposite perturbations
     (z ± δ·unit·r, terrain step ± δ·λ1·r_d, r standard normal from ``seed``), the
     differences of the map's state and indicators; inputs in units, responses in theirs
-    (the state's, the indicators' own size)."""
+    (the state's, the indicators' own size at z: ``centre``, the stride from z, if known)."""
     z = np.asarray(z, float)
     n = len(z)
     units = np.concatenate([step_map.scale, [step_map.params.lam1]])
@@ -389,7 +389,8 @@ def responses(step_map: BipedStrideMap, z, delta: float, samples: int, seed: int
         lo = step_map(z - r[:n], ground_step=-r[n])
         inputs.append(2.0 * r / units)
         outputs.append(np.concatenate([hi.z - lo.z, hi.indicators - lo.indicators]))
-    out_units = np.concatenate([step_map.scale, np.abs(step_map(z).indicators)])
+    centre = centre or step_map(z)
+    out_units = np.concatenate([step_map.scale, np.abs(centre.indicators)])
     return np.array(inputs), np.array(outputs) / out_units, (units, out_units)
 
 
@@ -404,10 +405,11 @@ def fitted_linearisation(step_map: BipedStrideMap, z, delta: float = DELTA,
     perturbations of size δ, through its O(h) jumps (module docstring)."""
     z = np.asarray(z, float)
     n = len(z)
-    a, y, (units, out_units) = responses(step_map, z, delta, samples, seed)
+    centre = step_map(z)
+    a, y, (units, out_units) = responses(step_map, z, delta, samples, seed, centre)
     gain, *_ = np.linalg.lstsq(a, y, rcond=None)
     si = (gain.T * out_units[:, None]) / units[None, :]     # response per input, SI
-    lin = Linearisation(z, step_map(z), si[:n, :n], si[n:, :n])
+    lin = Linearisation(z, centre, si[:n, :n], si[n:, :n])
     return Fit(lin, si[:, n], unexplained(gain, a, y), gain)
 
 
@@ -435,7 +437,7 @@ def biped_stability(system=None, step: float | None = None,
     fit = fitted_linearisation(step_map, z)
     lin, n = fit.lin, len(z)
     push = gait_sensitivity_norm(lin, step_map.push_direction(z), GSN_STEPS)
-    terrain = _norm_of_responses(fit.terrain[n:], lin, fit.terrain[:n], GSN_STEPS)
+    terrain = norm_of_responses(fit.terrain[n:], lin, fit.terrain[:n], GSN_STEPS)
     report = {
         "gait": step_map.name, "step": step_map.step, "delta": DELTA, "samples": SAMPLES,
         "section": "left-stance VLO (a stride: two steps)",

@@ -232,10 +232,10 @@ def gait_sensitivity_norm(lin: Linearisation, disturbance: np.ndarray,
                           steps: int = GSN_STEPS) -> float:
     """(Σ_k |C Jᵏ B|²)^½ for the disturbance B (a state change at VLO per unit)."""
     dz = np.asarray(disturbance, float)
-    return _norm_of_responses(lin.indicators @ dz, lin, lin.jacobian @ dz, steps)
+    return norm_of_responses(lin.indicators @ dz, lin, lin.jacobian @ dz, steps)
 
 
-def _norm_of_responses(first, lin: Linearisation, dz, steps: int) -> float:
+def norm_of_responses(first, lin: Linearisation, dz, steps: int) -> float:
     """(|first|² + Σ_k≥0 |C Jᵏ dz|²)^½: the disturbed step's indicators, then the steps
     after it from the state change dz it leaves at the next VLO."""
     total = float(np.sum(np.asarray(first) ** 2))
@@ -252,7 +252,7 @@ def terrain_sensitivity_norm(step_map: "ClosedLoopMap", lin: Linearisation,
     d = delta * step_map.params.L0
     up, down = step_map(lin.z, d), step_map(lin.z, -d)
     first = np.array([up.period - down.period, up.step_length - down.step_length]) / (2 * d)
-    return _norm_of_responses(first, lin, (up.z - down.z) / (2 * d), steps)
+    return norm_of_responses(first, lin, (up.z - down.z) / (2 * d), steps)
 
 
 DISTURBANCES = {"push": np.array([0.0, 1.0, 0.0]),      # ẋ + 1 m/s at VLO
