@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -50,6 +51,18 @@ class Case:
 
 def _deg(d):
     return math.radians(d)
+
+
+MODEL_SERVO = {"pivot_bandwidth": 100.0, "m1_i_max": 5.0}   # a 5 A pivot servo that walks
+
+
+def _combined(label, eps=0.2, k=5e5, alpha=1.0, push=0.45, rate=5000.0, vsa=VSA_WALK,
+              feet="measured", paper=False):
+    """A case with the departures combined: the law on the measured feet, soft feet
+    (k, alpha), a push, a stiffness rate limit, eps and a pivot servo."""
+    return Case(label, plant={"contact": ContactParams(k=k, alpha=alpha)},
+                walk={"eps": eps, "zeta_rate_max": rate}, vsa=dict(vsa), law_feet=feet,
+                push=push, paper=paper)
 
 
 # the scans: name -> (what is scanned, cases); the first case of each is the default walk's
@@ -111,6 +124,32 @@ SCANS = {
             ("measured, k 4e5, alpha 2, v0 0.5", "measured", 4e5, 2.0, 0.5),
             ("measured, k 4e5, alpha 1.5, v0 0.55", "measured", 4e5, 1.5, 0.55),
             ("ground, k 4e5, alpha 2, v0 0.5", "ground", 4e5, 2.0, 0.5))]),
+    "all_floors": ("the departures combined (law on the measured feet, soft feet k, alpha, "
+                   "push v0, stiffness rate limit, eps, pivot servo) around the one plateau "
+                   "that meets the floors but the touch-down's, at their edges", [
+        Case("ground, k 5e6, alpha 2, v0 0.6, no limit (ours)"),
+        _combined("measured, k 5e5, alpha 1, v0 0.45, limit 5000 (the plateau)"),
+        _combined("limit 3000", rate=3000.0),
+        _combined("limit 8000", rate=8000.0),
+        _combined("no limit", rate=0.0),
+        _combined("servo 100 rad/s, 5 A", vsa=MODEL_SERVO),
+        _combined("k 4e5", k=4e5),
+        _combined("k 6e5", k=6e5),
+        _combined("alpha 0.5", alpha=0.5),
+        _combined("alpha 1.5", alpha=1.5),
+        _combined("v0 0.5", push=0.5),
+        _combined("eps 0.15", eps=0.15),
+        _combined("eps 0.1 (paper)", eps=0.1, paper=True),
+        _combined("ground feet", feet="ground")]),
+    "soft_feet_grid": ("the combined departures on a grid: eps x k x alpha x v0 x rate limit "
+                       "x pivot servo (216 cases, about 9 min; not in the default run)", [
+        _combined(f"eps {eps}, k {k:.0e}, alpha {alpha}, v0 {push}, limit {rate:.0f}, "
+                  f"{servo}", eps=eps, k=k, alpha=alpha, push=push, rate=rate,
+                  vsa=VSA_WALK if servo == "150 rad/s 20 A" else MODEL_SERVO,
+                  paper=eps == 0.1)
+        for eps, k, alpha, push, rate, servo in itertools.product(
+            (0.1, 0.15, 0.2), (4e5, 5e5, 6e5), (0.5, 1.0, 1.5), (0.45, 0.5),
+            (3000.0, 5000.0), ("150 rad/s 20 A", "100 rad/s 5 A"))]),
     "knee_friction": ("knee friction: viscous b_knee (N m s/rad), Coulomb c_knee (N m); the "
                       "passive walk over 60 s", [
         Case(label, plant=plant, passive_stop=60.0) for label, plant in (
@@ -125,12 +164,46 @@ SCANS = {
             ("b_knee 2.5, c_knee 1", {"c_knee": 1.0}))]),
 }
 
+GRID_SCANS = ("soft_feet_grid",)        # long: run only when named (--scan)
+DEFAULT_SCANS = tuple(name for name in SCANS if name not in GRID_SCANS)
+
+STIFFNESS_MOTOR_RATING = 60.0   # W, the vsaUT-II pivot's maxon RE 30 (docs/vsa.md)
+
+# Issue 13's floors for the controlled walk, on a row's cells: name -> (cells, test).
+# The speed, errors and powers are the paper's Sec. VII-B (the mechanical hip power, as
+# the paper's); the double support and the impact are the project's (docs/biped_walk.md).
+FLOORS = {
+    "speed": (("walk_speed",), lambda v: abs(v - 0.65) <= 0.05),
+    "h1": (("max_abs_h1_cm",), lambda v: v < 1.5),
+    "h2": (("max_abs_h2",), lambda v: v < 0.1),
+    "touch-down": (("alpha_td_deg", "alpha_stance_td_deg"),
+                   lambda a, b: abs(a - 70.0) <= 1.5 and abs(b - 98.3) <= 1.5),
+    "double support": (("double_support_share_min",), lambda v: v >= 0.05),
+    "impact": (("impact_peak_bw_max",), lambda v: v < 3.0),
+    "hip power": (("hip_power_max",), lambda v: v < 60.0),
+    "stiffness p90": (("stiffness_power_p90",), lambda v: v < 20.0),
+    "stiffness peak": (("stiffness_power_max",), lambda v: v <= STIFFNESS_MOTOR_RATING),
+    "equilibrium peak": (("equilibrium_power_max",), lambda v: v <= 150.0),
+}
+
+
+def floors_missed(row: dict) -> str:
+    """The FLOORS a walked row misses, "; "-joined ("none": it meets them all); "" for a
+    run that did not walk to its end (it misses every one; ``walk`` says how it ended).
+    A floor whose cells are empty (ideal knees have no motor powers) is not judged."""
+    if row["walk"] != "walked":
+        return ""
+    missed = [name for name, (cells, test) in FLOORS.items()
+              if all(row[c] != "" for c in cells) and not test(*(row[c] for c in cells))]
+    return "; ".join(missed) or "none"
+
+
 COLUMNS = ("scan", "case", "paper", "passive_steps", "passive_first_speed",
            "passive_last_stride_speed",
            "walk", "walk_steps", "walk_speed", "max_abs_h1_cm", "max_abs_h2",
            "alpha_td_deg", "alpha_stance_td_deg", "double_support_share_min",
            "impact_peak_bw_max", "foot_speed_td", "hip_power_max", "stiffness_power_max",
-           "stiffness_power_p90", "equilibrium_power_max")
+           "stiffness_power_p90", "equilibrium_power_max", "floors_missed")
 
 
 def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
@@ -182,13 +255,15 @@ def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
         row.update(stiffness_power_max=s["vsa_stiffness_power_max"],
                    stiffness_power_p90=s["vsa_stiffness_power_p90"],
                    equilibrium_power_max=s["vsa_equilibrium_power_max"])
+    row["floors_missed"] = floors_missed(row)
     return row
 
 
 def run_scans(names, out_dir: Path, progress=print) -> list[dict]:
     """Run the scans ``names`` (keys of SCANS) into ``out_dir``/biped_scans.csv, a row
-    written as soon as its case ends (an interrupted scan keeps them), and the figure
-    biped_scans.png; returns the rows."""
+    written as soon as its case ends (an interrupted scan keeps them), and the figures
+    biped_scans.png (the scans but the grids) and biped_floors_grid.png (the grids);
+    returns the rows."""
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     with open(out_dir / "biped_scans.csv", "w", newline="") as f:
@@ -202,7 +277,12 @@ def run_scans(names, out_dir: Path, progress=print) -> list[dict]:
                 rows.append(row)
                 if progress:
                     progress(f"{name}: {case.label}: {row['walk']}")
-    plot_scans(rows, out_dir / "biped_scans.png")
+    lines = [r for r in rows if r["scan"] not in GRID_SCANS]
+    if lines:
+        plot_scans(lines, out_dir / "biped_scans.png")
+    if len(lines) < len(rows):
+        plot_grid([r for r in rows if r["scan"] in GRID_SCANS],
+                  out_dir / "biped_floors_grid.png")
     return rows
 
 
@@ -221,7 +301,8 @@ def markdown(rows) -> str:
              ("stiffness W max / p90", ("stiffness_power_max", "stiffness_power_p90")),
              ("equilibrium W max", ("equilibrium_power_max",)),
              ("passive first step / last stride m/s",
-              ("passive_first_speed", "passive_last_stride_speed"))]
+              ("passive_first_speed", "passive_last_stride_speed")),
+             ("floors missed", ("floors_missed",))]
     out = []
     for name in dict.fromkeys(r["scan"] for r in rows):
         out += [f"**{name}**: {SCANS[name][0]}", "",
@@ -272,6 +353,43 @@ def plot_scans(rows, path: Path) -> None:
     axes[2, 0].set_ylabel("double support (%)")
     fig.suptitle("Biped scans (dashed: the paper's 70 and 98.3 deg; dotted: issue floors)",
                  fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_grid(rows, path: Path) -> None:
+    """The grid's walked cases against the floors they are closest to: speed against impact,
+    and hip-height error against the double-support share, each case coloured by how many
+    FLOORS it misses besides the touch-down's (which every case misses), the floors'
+    region shaded."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    walked = [r for r in rows if r["walk"] == "walked"]
+    missed = np.array([len([f for f in r["floors_missed"].split("; ")
+                            if f not in ("touch-down", "none")]) for r in walked])
+
+    def values(key, scale=1.0):
+        return np.array([scale * float(r[key]) for r in walked])
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4.2))
+    panels = ((left, values("walk_speed"), values("impact_peak_bw_max"), (0.60, 0.70), 3.0,
+               "mean speed (m/s)", "impact (body weights)"),
+              (right, values("max_abs_h1_cm"), 100 * values("double_support_share_min"),
+               (0.0, 1.5), 5.0, "max |h1| (cm)", "double support (% of the least step)"))
+    for ax, x, y, (x0, x1), y_floor, xlabel, ylabel in panels:
+        ax.axvspan(x0, x1, color="C2", alpha=0.12, lw=0)
+        ax.axhline(y_floor, color="k", ls=":", lw=0.8)
+        points = ax.scatter(x, y, c=missed, cmap="viridis_r", vmin=0,
+                            vmax=max(1, int(missed.max(initial=0))), s=14)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+    right.set_xlim(0.0, min(6.0, float(np.max(values("max_abs_h1_cm"), initial=6.0)) + 0.2))
+    fig.colorbar(points, ax=right, label="floors missed but the touch-down's")
+    alone = int(np.sum(missed == 0))
+    fig.suptitle(f"{len(walked)} of {len(rows)} cases walked; {alone} miss only the "
+                 "touch-down floor (shaded: a floor's band; dotted: its bound)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -772,18 +772,18 @@ def cmd_biped_walk(args):
 
 def add_biped_scan_args(p: argparse.ArgumentParser):
     p.add_argument("--scan", action="append", default=None,
-                   help="a scan to run (repeat for more; default: all; an unknown name "
-                        "lists them)")
+                   help="a scan to run (repeat for more; default: all but the grid "
+                        "soft_feet_grid; an unknown name lists them)")
     p.add_argument("--output", type=Path, default=Path("out/biped-scan"))
 
 
 @command("biped-scan", "the scans behind the biped's departures from the paper: passive walk, "
                        "reference and controlled walk per case (docs/biped_walk.md)")
 def cmd_biped_scan(args):
-    from .biped_scans import SCANS, markdown, run_scans
+    from .biped_scans import DEFAULT_SCANS, SCANS, markdown, run_scans
 
     check_output_dir("--output", args.output)
-    names = args.scan or list(SCANS)
+    names = args.scan or list(DEFAULT_SCANS)
     unknown = [n for n in names if n not in SCANS]
     if unknown:
         raise ValueError(f"--scan {unknown[0]!r} is not a scan; the scans are {list(SCANS)}")
@@ -791,7 +791,8 @@ def cmd_biped_scan(args):
         rows = run_scans(names, args.output, progress=lambda line: print(line, flush=True))
         (args.output / "biped_scans.md").write_text(markdown(rows))
     print(markdown(rows))
-    print(f"wrote {args.output / 'biped_scans.csv'}, biped_scans.md and biped_scans.png")
+    written = sorted(p.name for p in args.output.glob("biped_*"))
+    print(f"wrote {', '.join(written)} in {args.output}")
     return 0
 
 

@@ -11,7 +11,8 @@ from controller.components import DEFAULT_BIPED_REFERENCE
 from controller.references import read_reference_file
 from orchestration import biped_walk as bw
 from orchestration.biped_analysis import format_summary, step_table, summarize
-from orchestration.biped_scans import COLUMNS, SCANS, Case, run_case
+from orchestration.biped_scans import (COLUMNS, DEFAULT_SCANS, GRID_SCANS, SCANS, Case,
+                                       floors_missed, run_case)
 from orchestration.cli import main
 from plant.biped_model import BipedParams
 
@@ -93,11 +94,72 @@ def test_a_scan_case_row_has_every_column():
 
 
 def test_every_scan_starts_from_the_default_walk_and_names_the_papers_value():
-    for name, (what, cases) in SCANS.items():
+    for name in DEFAULT_SCANS:
+        what, cases = SCANS[name]
         first = cases[0]
         assert what and first.control == first.walk == first.plant == {}, name
         assert first.vsa == bw.VSA_WALK, name
         assert any(c.paper for c in cases) or "(ours)" in first.label, name
+
+
+def test_the_grid_runs_only_when_named_and_its_cases_are_distinct():
+    assert set(DEFAULT_SCANS) | set(GRID_SCANS) == set(SCANS)
+    assert not set(DEFAULT_SCANS) & set(GRID_SCANS)
+    cases = SCANS["soft_feet_grid"][1]
+    assert len(cases) == 216 == len({c.label for c in cases})
+    assert len({(c.walk["eps"], c.plant["contact"], c.push, c.walk["zeta_rate_max"],
+                 c.vsa["m1_i_max"]) for c in cases}) == 216
+    assert all(c.law_feet == "measured" for c in cases)
+    assert sum(c.paper for c in cases) == 72                 # eps 0.1, the paper's
+
+
+def _row(**cells):
+    """A walked row meeting every floor but the touch-down's, with ``cells`` changed."""
+    row = dict.fromkeys(COLUMNS, "")
+    row.update(walk="walked", walk_speed=0.62, max_abs_h1_cm=1.4, max_abs_h2=0.09,
+               alpha_td_deg=75.0, alpha_stance_td_deg=104.0,
+               double_support_share_min=0.06, impact_peak_bw_max=2.9, hip_power_max=30.0,
+               stiffness_power_p90=5.0, stiffness_power_max=50.0,
+               equilibrium_power_max=90.0)
+    row.update(cells)
+    return row
+
+
+def test_the_floors_a_row_misses_are_named_in_the_issues_terms():
+    """The issue's bounds, each side of them: speed 0.65 +- 0.05 m/s, |h1| < 1.5 cm, |h2|
+    < 0.1 m/s, touch-down at 70 +- 1.5 and 98.3 +- 1.5 deg, double support >= 5 %, impact
+    < 3 body weights, hip < 60 W, stiffness p90 < 20 W, peaks within the RE 30's 60 W,
+    equilibrium <= 150 W."""
+    assert floors_missed(_row()) == "touch-down"
+    assert floors_missed(_row(alpha_td_deg=71.4, alpha_stance_td_deg=97.0)) == "none"
+    assert floors_missed(_row(alpha_td_deg=71.6, alpha_stance_td_deg=97.0)) == "touch-down"
+    assert floors_missed(_row(walk_speed=0.70, alpha_td_deg=70.0,
+                              alpha_stance_td_deg=98.3)) == "none"
+    cases = [({"walk_speed": 0.59}, "speed"), ({"walk_speed": 0.71}, "speed"),
+             ({"max_abs_h1_cm": 1.5}, "h1"), ({"max_abs_h2": 0.1}, "h2"),
+             ({"double_support_share_min": 0.049}, "double support"),
+             ({"impact_peak_bw_max": 3.0}, "impact"), ({"hip_power_max": 60.0}, "hip power"),
+             ({"stiffness_power_p90": 20.0}, "stiffness p90"),
+             ({"stiffness_power_max": 60.1}, "stiffness peak"),
+             ({"equilibrium_power_max": 150.1}, "equilibrium peak")]
+    for cells, name in cases:
+        assert set(floors_missed(_row(**cells)).split("; ")) == {"touch-down", name}, cells
+    ideal = _row(stiffness_power_p90="", stiffness_power_max="", equilibrium_power_max="")
+    assert floors_missed(ideal) == "touch-down"           # no motors: not judged
+    assert floors_missed(_row(walk="fell")) == floors_missed(_row(walk="knelt")) == ""
+
+
+@pytest.mark.slow
+def test_the_combined_departures_meet_every_floor_but_the_touch_down_for_60_s():
+    """The all_floors scan's plateau (the law on the measured feet, soft feet k 5e5, alpha 1,
+    push 0.45 m/s, stiffness rate limit 5000 N m/rad/s, eps 0.2, the 150 rad/s servo):
+    over 60 s it walks 70 steps or more and misses only the touch-down floor, at the edges
+    of the speed and impact floors (docs/biped_walk.md)."""
+    plateau = SCANS["all_floors"][1][1]
+    assert "plateau" in plateau.label
+    row = run_case("all_floors", plateau, walk_stop=60.0)
+    assert row["walk"] == "walked" and row["walk_steps"] >= 70
+    assert row["floors_missed"] == "touch-down", row
 
 
 def test_the_new_controller_parameters_reach_the_component_and_the_rate_limit_acts():
