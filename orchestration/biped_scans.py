@@ -65,6 +65,11 @@ def _combined(label, eps=0.2, k=5e5, alpha=1.0, push=0.45, rate=5000.0, vsa=VSA_
                 push=push, paper=paper)
 
 
+# named variants of the default walk that ``vskwalk biped-walk --variant`` runs whole
+VARIANTS = {
+    "all-floors": _combined("measured, k 5e5, alpha 1, v0 0.45, limit 5000 (the plateau)"),
+}
+
 # the scans: name -> (what is scanned, cases); the first case of each is the default walk's
 SCANS = {
     "hip_swing": ("swing-leg angle of attack alpha0 (theta_td = alpha_td - alpha0, eq. 22)", [
@@ -128,7 +133,7 @@ SCANS = {
                    "push v0, stiffness rate limit, eps, pivot servo) around the one plateau "
                    "that meets the floors but the touch-down's, at their edges", [
         Case("ground, k 5e6, alpha 2, v0 0.6, no limit (ours)"),
-        _combined("measured, k 5e5, alpha 1, v0 0.45, limit 5000 (the plateau)"),
+        VARIANTS["all-floors"],
         _combined("limit 3000", rate=3000.0),
         _combined("limit 8000", rate=8000.0),
         _combined("no limit", rate=0.0),
@@ -385,7 +390,10 @@ def plot_grid(rows, path: Path) -> None:
                             vmax=max(1, int(missed.max(initial=0))), s=14)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(ylabel)
-    right.set_xlim(0.0, min(6.0, float(np.max(values("max_abs_h1_cm"), initial=6.0)) + 0.2))
+    if walked:        # the bulk in view: a rare outlier (a walk ending at rest in DS) clipped
+        right.set_xlim(0.0, max(2.0, np.percentile(values("max_abs_h1_cm"), 98) + 0.2))
+        right.set_ylim(0.0, max(10.0, np.percentile(
+            100 * values("double_support_share_min"), 98) + 1.0))
     fig.colorbar(points, ax=right, label="floors missed but the touch-down's")
     alone = int(np.sum(missed == 0))
     fig.suptitle(f"{len(walked)} of {len(rows)} cases walked; {alone} miss only the "

@@ -230,9 +230,9 @@ def _without_reference(passive, system, out: Path, fmu_dir, reference_step: int,
 
 
 def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
-               locate_events: bool = True, eps: float = WALK_CONTROL.eps,
+               locate_events: bool = True, eps: float | None = None,
                reference_step: int = REFERENCE_STEP, actuator: str = "vsa",
-               progress: bool = False) -> dict:
+               progress: bool = False, variant=None) -> dict:
     """``biped-passive`` or ``biped-walk`` on the FMUs (``fmu_dir``) or, with
     ``fmu_dir=None``, monolithic. The walk takes ``reference`` (a FourierReference) or fits
     one from a passive run of the same kind first. Writes results.csv, events.csv, figures,
@@ -247,15 +247,32 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     knee actuators: the vsaUT-II model as in the paper, or ideal ones. ``progress`` shows a
     bar per run on a terminal. A passive run too short for ``reference_step`` ends the
     experiment with the passive results written and ``stop_reason`` "no_reference".
+    ``variant`` (a ``biped_scans.Case``, e.g. ``biped_scans.VARIANTS["all-floors"]``) runs
+    both walks with its plant parameters, push, controller fields, law feet and vsaUT-II
+    servo (``actuator`` "ideal" still replaces the last); ``eps`` (None: the variant's or
+    WALK_CONTROL's) overrides its eps.
     """
     if actuator not in KNEE_ACTUATORS:
         raise ValueError(f"actuator must be one of {sorted(KNEE_ACTUATORS)}, got {actuator!r}")
     out = Path(out_dir)
+    params, start, passive_control, walk_control = BipedParams(), PASSIVE_START, \
+        PASSIVE_CONTROL, WALK_CONTROL
+    walk_vsa, law_feet = KNEE_ACTUATORS[actuator], "ground"
+    if variant is not None:
+        params = dataclasses.replace(params, **variant.plant)
+        start = dataclasses.replace(start, vx0=variant.push)
+        passive_control = dataclasses.replace(passive_control, **variant.control)
+        walk_control = dataclasses.replace(walk_control, **variant.control, **variant.walk)
+        law_feet = variant.law_feet
+        walk_vsa = variant.vsa if actuator == "vsa" else None
+    if eps is not None:
+        walk_control = dataclasses.replace(walk_control, eps=eps)
 
     def run_one(control, ref, t_end):
         """(result, the system run); an interrupted run's partial result"""
-        vsa = KNEE_ACTUATORS[actuator] if control.stiffness_control else None
-        system = biped_system(control, ref, t_end, vsa=vsa)
+        vsa = walk_vsa if control.stiffness_control else None
+        system = biped_system(control, ref, t_end, start=start, params=params, vsa=vsa,
+                              law_feet=law_feet)
         label = "biped walk" if control.stiffness_control else "biped passive"
         try:
             return run(system, fmu_dir, stop_time=t_end, locate_events=locate_events,
@@ -265,7 +282,7 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
             return stopped.result, system
 
     passive_stop = (stop_time or PASSIVE_STOP) if kind == "biped-passive" else PASSIVE_STOP
-    passive, system = run_one(PASSIVE_CONTROL, None, passive_stop) if (
+    passive, system = run_one(passive_control, None, passive_stop) if (
         kind == "biped-passive" or reference is None) else (None, None)
     report = None
     if passive is not None and passive.stop_reason == "interrupted":
@@ -286,8 +303,7 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
                                "stiffness (dashed: VLO, shaded: reference step)",
                                (ff[reference_step][0], ff[reference_step + 1][0]))
     else:
-        result, system = run_one(dataclasses.replace(WALK_CONTROL, eps=eps), reference,
-                             stop_time or WALK_STOP)
+        result, system = run_one(walk_control, reference, stop_time or WALK_STOP)
         summary = summarize(result, report)
         write_outputs(result, out)
         plot_biped_figures(result, out, "fig12", "Fig. 12 analogue: knee-stiffness control")

@@ -721,6 +721,11 @@ def add_biped_args(p: argparse.ArgumentParser):
                         "KneeActuator mode 1) or ideal (mode 0)")
     p.add_argument("--eps", type=number(_biped_control("eps")), default=None,
                    help="biped-walk: height-control zone eps (m); default 0.2, paper 0.1")
+    from .biped_scans import VARIANTS
+    p.add_argument("--variant", choices=tuple(VARIANTS), default=None,
+                   help="run a named variant of the default walk instead (biped_scans."
+                        "VARIANTS): all-floors is the law on the measured feet, soft feet, "
+                        "push 0.45 m/s and a stiffness rate limit (docs/biped_walk.md)")
     p.add_argument("--fmu-dir", type=Path, default=None)
     p.add_argument("--output", type=Path, default=None)
     p.add_argument("--json", action="store_true")
@@ -747,12 +752,15 @@ def _biped(kind, args):
     reference = read_reference(args.reference) if args.reference else None
     out = check_output_dir("--output", args.output or Path("out") / kind)
     fmu_dir = None if args.monolithic else fmus_for(args.fmu_dir)
-    eps = bw.WALK_CONTROL.eps if args.eps is None else args.eps
     step = bw.REFERENCE_STEP if args.reference_step is None else args.reference_step
+    variant = None
+    if args.variant is not None:
+        from .biped_scans import VARIANTS
+        variant = VARIANTS[args.variant]
     with output_lock("--output", out):
         summary = bw.experiment(kind, out, fmu_dir, args.stop_time, reference,
-                                not args.grid_events, eps, step, args.actuator or "vsa",
-                                progress=not args.json)
+                                not args.grid_events, args.eps, step, args.actuator or "vsa",
+                                progress=not args.json, variant=variant)
     print(json_text(summary) if args.json else
           format_summary(kind, summary) + f"\nwrote {out}/")
     if summary["stop_reason"] != "stop_time":

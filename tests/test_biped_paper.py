@@ -2,6 +2,7 @@
 the touch-down geometry that keeps it from the paper's angles, the passive walk's standstill
 with Coulomb knee friction, and the scans behind the departures (docs/biped_walk.md)."""
 import dataclasses
+import json
 import math
 
 import numpy as np
@@ -160,6 +161,25 @@ def test_the_combined_departures_meet_every_floor_but_the_touch_down_for_60_s():
     row = run_case("all_floors", plateau, walk_stop=60.0)
     assert row["walk"] == "walked" and row["walk_steps"] >= 70
     assert row["floors_missed"] == "touch-down", row
+
+
+def test_biped_walk_runs_a_named_variant_whole(tmp_path):
+    """`vskwalk biped-walk --variant all-floors` co-simulates the all_floors scan's plateau
+    (one definition, biped_scans.VARIANTS): its soft feet, rate limit and measured-feet
+    wiring are in the system it writes, the start has its push, and --eps still wins."""
+    out = tmp_path / "w"
+    assert main(["biped-walk", "--variant", "all-floors", "--monolithic", "--stop-time",
+                 "0.5", "--eps", "0.15", "--output", str(out)]) == 0
+    system = json.loads((out / "system.json").read_text())
+    given = {c["name"]: c["parameters"] for c in system["components"]}
+    assert (given["plant"]["contact_k"], given["plant"]["contact_alpha"]) == (5e5, 1.0)
+    assert given["controller"]["zeta_rate_max"] == 5000.0
+    assert given["controller"]["eps"] == 0.15
+    wired = {c["to"]: c["from"] for c in system["connections"]}
+    assert wired["controller.ground_left"] == "plant.foot_y_left"
+    vx = np.genfromtxt(out / "results.csv", delimiter=",", names=True)["plantvx"]
+    default_push = bw.PASSIVE_START.vx0
+    assert SCANS["all_floors"][1][1].push == 0.45 != default_push and vx[0] < default_push
 
 
 def test_the_new_controller_parameters_reach_the_component_and_the_rate_limit_acts():
