@@ -6,9 +6,10 @@ the reference fitted to its second step (Sec. VII-A), and the controlled walk on
 reference (Figs. 12–14, 20 s), all with the case's parameters; one row per case holds what
 the issue measures: the touch-down geometry (α of the landing leg and of the stance leg at
 the landing foot's first sample in contact), the double-support share, the impact peak in
-body weights, the walk's speed and errors and the motor powers. A scan changes one thing
-from the default walk (``vskwalk biped-walk``); the paper's value is marked.
-See docs/biped_walk.md, "Departures from the paper".
+body weights, the walk's speed and errors, the motor powers, and the issue's floors it
+misses (FLOORS). Most scans change one thing from the default walk (``vskwalk
+biped-walk``); ``all_floors`` and the grid ``soft_feet_grid`` combine the departures; the
+paper's value is marked. See docs/biped_walk.md, "Departures from the paper".
 """
 from __future__ import annotations
 
@@ -53,7 +54,7 @@ def _deg(d):
     return math.radians(d)
 
 
-MODEL_SERVO = {"pivot_bandwidth": 100.0, "m1_i_max": 5.0}   # a 5 A pivot servo that walks
+SERVO_5A = {"pivot_bandwidth": 100.0, "m1_i_max": 5.0}   # the slowest 5 A pivot servo that walks
 
 
 def _combined(label, eps=0.2, k=5e5, alpha=1.0, push=0.45, rate=5000.0, vsa=VSA_WALK,
@@ -137,7 +138,7 @@ SCANS = {
         _combined("limit 3000", rate=3000.0),
         _combined("limit 8000", rate=8000.0),
         _combined("no limit", rate=0.0),
-        _combined("servo 100 rad/s, 5 A", vsa=MODEL_SERVO),
+        _combined("servo 100 rad/s, 5 A", vsa=SERVO_5A),
         _combined("k 4e5", k=4e5),
         _combined("k 6e5", k=6e5),
         _combined("alpha 0.5", alpha=0.5),
@@ -145,16 +146,22 @@ SCANS = {
         _combined("v0 0.5", push=0.5),
         _combined("eps 0.15", eps=0.15),
         _combined("eps 0.1 (paper)", eps=0.1, paper=True),
-        _combined("ground feet", feet="ground")]),
+        _combined("ground feet", feet="ground"),
+        *(dataclasses.replace(_combined(label, push=push), passive_stop=60.0,
+                              plant={"contact": ContactParams(k=5e5, alpha=1.0), **friction})
+          for label, friction, push in (
+              ("c_knee 1, passive 60 s", {"c_knee": 1.0}, 0.45),
+              ("c_knee 2, passive 60 s", {"c_knee": 2.0}, 0.45),
+              ("c_knee 2, v0 0.55, passive 60 s", {"c_knee": 2.0}, 0.55),
+              ("b_knee 3.5, passive 60 s", {"b_knee": 3.5}, 0.45)))]),
     "soft_feet_grid": ("the combined departures on a grid: eps x k x alpha x v0 x rate limit "
                        "x pivot servo (216 cases, about 9 min; not in the default run)", [
         _combined(f"eps {eps}, k {k:.0e}, alpha {alpha}, v0 {push}, limit {rate:.0f}, "
-                  f"{servo}", eps=eps, k=k, alpha=alpha, push=push, rate=rate,
-                  vsa=VSA_WALK if servo == "150 rad/s 20 A" else MODEL_SERVO,
+                  f"{servo}", eps=eps, k=k, alpha=alpha, push=push, rate=rate, vsa=vsa,
                   paper=eps == 0.1)
-        for eps, k, alpha, push, rate, servo in itertools.product(
+        for eps, k, alpha, push, rate, (servo, vsa) in itertools.product(
             (0.1, 0.15, 0.2), (4e5, 5e5, 6e5), (0.5, 1.0, 1.5), (0.45, 0.5),
-            (3000.0, 5000.0), ("150 rad/s 20 A", "100 rad/s 5 A"))]),
+            (3000.0, 5000.0), (("150 rad/s 20 A", VSA_WALK), ("100 rad/s 5 A", SERVO_5A)))]),
     "knee_friction": ("knee friction: viscous b_knee (N m s/rad), Coulomb c_knee (N m); the "
                       "passive walk over 60 s", [
         Case(label, plant=plant, passive_stop=60.0) for label, plant in (
@@ -174,32 +181,55 @@ DEFAULT_SCANS = tuple(name for name in SCANS if name not in GRID_SCANS)
 
 STIFFNESS_MOTOR_RATING = 60.0   # W, the vsaUT-II pivot's maxon RE 30 (docs/vsa.md)
 
-# Issue 13's floors for the controlled walk, on a row's cells: name -> (cells, test).
-# The speed, errors and powers are the paper's Sec. VII-B (the mechanical hip power, as
-# the paper's); the double support and the impact are the project's (docs/biped_walk.md).
+@dataclass(frozen=True)
+class Floor:
+    """One of issue 13's floors on a row's cells: each cell within [low, high] (None:
+    unbounded), the upper bound strict where the issue says "below"."""
+
+    cells: tuple
+    low: tuple
+    high: tuple
+    below: bool = True
+
+    def met(self, row: dict) -> bool:
+        for cell, low, high in zip(self.cells, self.low, self.high):
+            v = float(row[cell])
+            if low is not None and v < low - 1e-9:
+                return False
+            if high is not None and (v >= high if self.below else v > high + 1e-9):
+                return False
+        return True
+
+
+# The floors a 20 s row can judge (the 60 s and 70 steps are tests/test_biped_paper.py's;
+# the input bounds hold by construction). The speed, errors and powers are the paper's Sec.
+# VII-B (the mechanical hip power, as the paper's); double support and impact the project's.
 FLOORS = {
-    "speed": (("walk_speed",), lambda v: abs(v - 0.65) <= 0.05),
-    "h1": (("max_abs_h1_cm",), lambda v: v < 1.5),
-    "h2": (("max_abs_h2",), lambda v: v < 0.1),
-    "touch-down": (("alpha_td_deg", "alpha_stance_td_deg"),
-                   lambda a, b: abs(a - 70.0) <= 1.5 and abs(b - 98.3) <= 1.5),
-    "double support": (("double_support_share_min",), lambda v: v >= 0.05),
-    "impact": (("impact_peak_bw_max",), lambda v: v < 3.0),
-    "hip power": (("hip_power_max",), lambda v: v < 60.0),
-    "stiffness p90": (("stiffness_power_p90",), lambda v: v < 20.0),
-    "stiffness peak": (("stiffness_power_max",), lambda v: v <= STIFFNESS_MOTOR_RATING),
-    "equilibrium peak": (("equilibrium_power_max",), lambda v: v <= 150.0),
+    "speed": Floor(("walk_speed",), (0.60,), (0.70,), below=False),
+    "h1": Floor(("max_abs_h1_cm",), (None,), (1.5,)),
+    "h2": Floor(("max_abs_h2",), (None,), (0.1,)),
+    "touch-down": Floor(("alpha_td_deg", "alpha_stance_td_deg"), (68.5, 96.8), (71.5, 99.8),
+                        below=False),
+    "double support": Floor(("double_support_share_min",), (0.05,), (None,)),
+    "impact": Floor(("impact_peak_bw_max",), (None,), (3.0,)),
+    "hip power": Floor(("hip_power_max",), (None,), (60.0,)),
+    "stiffness p90": Floor(("stiffness_power_p90",), (None,), (20.0,)),
+    "stiffness peak": Floor(("stiffness_power_max",), (None,), (STIFFNESS_MOTOR_RATING,),
+                            below=False),
+    "equilibrium peak": Floor(("equilibrium_power_max",), (None,), (150.0,), below=False),
 }
+MOTOR_FLOORS = ("stiffness p90", "stiffness peak", "equilibrium peak")  # none: ideal knees
 
 
 def floors_missed(row: dict) -> str:
     """The FLOORS a walked row misses, "; "-joined ("none": it meets them all); "" for a
     run that did not walk to its end (it misses every one; ``walk`` says how it ended).
-    A floor whose cells are empty (ideal knees have no motor powers) is not judged."""
+    An empty cell misses its floor, except the motor floors' of ideal knees (no motors)."""
     if row["walk"] != "walked":
         return ""
-    missed = [name for name, (cells, test) in FLOORS.items()
-              if all(row[c] != "" for c in cells) and not test(*(row[c] for c in cells))]
+    missed = [name for name, floor in FLOORS.items()
+              if not (name in MOTOR_FLOORS and row[floor.cells[0]] == "")
+              and (any(row[c] == "" for c in floor.cells) or not floor.met(row))]
     return "; ".join(missed) or "none"
 
 
@@ -264,11 +294,11 @@ def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
     return row
 
 
-def run_scans(names, out_dir: Path, progress=print) -> list[dict]:
+def run_scans(names, out_dir: Path, progress=print) -> tuple[list[dict], list[Path]]:
     """Run the scans ``names`` (keys of SCANS) into ``out_dir``/biped_scans.csv, a row
     written as soon as its case ends (an interrupted scan keeps them), and the figures
     biped_scans.png (the scans but the grids) and biped_floors_grid.png (the grids);
-    returns the rows."""
+    returns the rows and the figures written."""
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     with open(out_dir / "biped_scans.csv", "w", newline="") as f:
@@ -283,12 +313,14 @@ def run_scans(names, out_dir: Path, progress=print) -> list[dict]:
                 if progress:
                     progress(f"{name}: {case.label}: {row['walk']}")
     lines = [r for r in rows if r["scan"] not in GRID_SCANS]
+    figures = []
     if lines:
-        plot_scans(lines, out_dir / "biped_scans.png")
+        figures.append(out_dir / "biped_scans.png")
+        plot_scans(lines, figures[-1])
     if len(lines) < len(rows):
-        plot_grid([r for r in rows if r["scan"] in GRID_SCANS],
-                  out_dir / "biped_floors_grid.png")
-    return rows
+        figures.append(out_dir / "biped_floors_grid.png")
+        plot_grid([r for r in rows if r["scan"] in GRID_SCANS], figures[-1])
+    return rows, figures
 
 
 def _cell(v):
@@ -342,13 +374,14 @@ def plot_scans(rows, path: Path) -> None:
         ax = axes[0, j]
         ax.plot(x, values("alpha_td_deg"), "o-", label="landing leg")
         ax.plot(x, values("alpha_stance_td_deg"), "s-", label="stance leg")
-        for paper in (70.0, 98.3):
-            ax.axhline(paper, color="k", ls="--", lw=0.8)
+        touch_down = FLOORS["touch-down"]
+        for low, high in zip(touch_down.low, touch_down.high):
+            ax.axhline(0.5 * (low + high), color="k", ls="--", lw=0.8)
         ax.set_title(name, fontsize=9)
         axes[1, j].plot(x, values("impact_peak_bw_max"), "o-", color="C3")
-        axes[1, j].axhline(3.0, color="k", ls=":", lw=0.8)
+        axes[1, j].axhline(FLOORS["impact"].high[0], color="k", ls=":", lw=0.8)
         axes[2, j].plot(x, 100 * values("double_support_share_min"), "o-", color="C2")
-        axes[2, j].axhline(5.0, color="k", ls=":", lw=0.8)
+        axes[2, j].axhline(100 * FLOORS["double support"].low[0], color="k", ls=":", lw=0.8)
         for i in range(3):
             axes[i, j].set_xticks(x)
             axes[i, j].set_xticklabels(labels if i == 2 else [], fontsize=6, rotation=60)
@@ -379,10 +412,12 @@ def plot_grid(rows, path: Path) -> None:
     def values(key, scale=1.0):
         return np.array([scale * float(r[key]) for r in walked])
     fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4.2))
-    panels = ((left, values("walk_speed"), values("impact_peak_bw_max"), (0.60, 0.70), 3.0,
+    panels = ((left, values("walk_speed"), values("impact_peak_bw_max"),
+               (FLOORS["speed"].low[0], FLOORS["speed"].high[0]), FLOORS["impact"].high[0],
                "mean speed (m/s)", "impact (body weights)"),
               (right, values("max_abs_h1_cm"), 100 * values("double_support_share_min"),
-               (0.0, 1.5), 5.0, "max |h1| (cm)", "double support (% of the least step)"))
+               (0.0, FLOORS["h1"].high[0]), 100 * FLOORS["double support"].low[0],
+               "max |h1| (cm)", "double support (% of the least step)"))
     for ax, x, y, (x0, x1), y_floor, xlabel, ylabel in panels:
         ax.axvspan(x0, x1, color="C2", alpha=0.12, lw=0)
         ax.axhline(y_floor, color="k", ls=":", lw=0.8)
@@ -396,8 +431,8 @@ def plot_grid(rows, path: Path) -> None:
             100 * values("double_support_share_min"), 98) + 1.0))
     fig.colorbar(points, ax=right, label="floors missed but the touch-down's")
     alone = int(np.sum(missed == 0))
-    fig.suptitle(f"{len(walked)} of {len(rows)} cases walked; {alone} miss only the "
-                 "touch-down floor (shaded: a floor's band; dotted: its bound)", fontsize=10)
+    fig.suptitle(f"{len(walked)} of {len(rows)} cases walked; {alone} miss no floor but perhaps"
+                 " the touch-down's (shaded: a floor's band; dotted: its bound)", fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -310,5 +310,7 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
     system.to_json(out / "system.json")
     summary["co_simulated"] = fmu_dir is not None
     summary["events_logged"] = len(result.events)
+    if variant is not None:
+        summary["variant"] = variant.label
     write_json(out / "summary.json", summary)
     return summary

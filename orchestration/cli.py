@@ -725,7 +725,8 @@ def add_biped_args(p: argparse.ArgumentParser):
     p.add_argument("--variant", choices=tuple(VARIANTS), default=None,
                    help="run a named variant of the default walk instead (biped_scans."
                         "VARIANTS): all-floors is the law on the measured feet, soft feet, "
-                        "push 0.45 m/s and a stiffness rate limit (docs/biped_walk.md)")
+                        "push 0.45 m/s and a stiffness rate limit (docs/biped_walk.md); with "
+                        "--reference give the one biped-passive --variant wrote")
     p.add_argument("--fmu-dir", type=Path, default=None)
     p.add_argument("--output", type=Path, default=None)
     p.add_argument("--json", action="store_true")
@@ -796,10 +797,11 @@ def cmd_biped_scan(args):
     if unknown:
         raise ValueError(f"--scan {unknown[0]!r} is not a scan; the scans are {list(SCANS)}")
     with output_lock("--output", args.output):
-        rows = run_scans(names, args.output, progress=lambda line: print(line, flush=True))
+        rows, figures = run_scans(names, args.output,
+                                  progress=lambda line: print(line, flush=True))
         (args.output / "biped_scans.md").write_text(markdown(rows))
     print(markdown(rows))
-    written = sorted(p.name for p in args.output.glob("biped_*"))
+    written = ["biped_scans.csv", "biped_scans.md"] + [p.name for p in figures]
     print(f"wrote {', '.join(written)} in {args.output}")
     return 0
 

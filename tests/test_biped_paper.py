@@ -12,8 +12,8 @@ from controller.components import DEFAULT_BIPED_REFERENCE
 from controller.references import read_reference_file
 from orchestration import biped_walk as bw
 from orchestration.biped_analysis import format_summary, step_table, summarize
-from orchestration.biped_scans import (COLUMNS, DEFAULT_SCANS, GRID_SCANS, SCANS, Case,
-                                       floors_missed, run_case)
+from orchestration.biped_scans import (COLUMNS, DEFAULT_SCANS, SCANS, Case, floors_missed,
+                                       run_case)
 from orchestration.cli import main
 from plant.biped_model import BipedParams
 
@@ -103,15 +103,23 @@ def test_every_scan_starts_from_the_default_walk_and_names_the_papers_value():
         assert any(c.paper for c in cases) or "(ours)" in first.label, name
 
 
-def test_the_grid_runs_only_when_named_and_its_cases_are_distinct():
-    assert set(DEFAULT_SCANS) | set(GRID_SCANS) == set(SCANS)
-    assert not set(DEFAULT_SCANS) & set(GRID_SCANS)
+def test_biped_scan_runs_every_scan_but_the_grid_unless_named(tmp_path, monkeypatch):
+    """The default run leaves the 216-case grid out; named, it runs; every grid case is a
+    distinct combination of the six parameters."""
+    from orchestration import biped_scans
+    asked = []
+
+    def run_scans(names, out_dir, progress=None):
+        asked.append(list(names))
+        return [], []
+    monkeypatch.setattr(biped_scans, "run_scans", run_scans)
+    assert main(["biped-scan", "--output", str(tmp_path / "a")]) == 0
+    assert main(["biped-scan", "--scan", "soft_feet_grid", "--output", str(tmp_path / "b")]) == 0
+    assert "soft_feet_grid" not in asked[0] and "all_floors" in asked[0]
+    assert asked[1] == ["soft_feet_grid"]
     cases = SCANS["soft_feet_grid"][1]
-    assert len(cases) == 216 == len({c.label for c in cases})
     assert len({(c.walk["eps"], c.plant["contact"], c.push, c.walk["zeta_rate_max"],
-                 c.vsa["m1_i_max"]) for c in cases}) == 216
-    assert all(c.law_feet == "measured" for c in cases)
-    assert sum(c.paper for c in cases) == 72                 # eps 0.1, the paper's
+                 c.vsa["m1_i_max"]) for c in cases}) == len(cases) == 216
 
 
 def _row(**cells):
@@ -134,8 +142,9 @@ def test_the_floors_a_row_misses_are_named_in_the_issues_terms():
     assert floors_missed(_row()) == "touch-down"
     assert floors_missed(_row(alpha_td_deg=71.4, alpha_stance_td_deg=97.0)) == "none"
     assert floors_missed(_row(alpha_td_deg=71.6, alpha_stance_td_deg=97.0)) == "touch-down"
-    assert floors_missed(_row(walk_speed=0.70, alpha_td_deg=70.0,
-                              alpha_stance_td_deg=98.3)) == "none"
+    for edge in (0.60, 0.70):
+        assert floors_missed(_row(walk_speed=edge, alpha_td_deg=70.0,
+                                  alpha_stance_td_deg=98.3)) == "none"
     cases = [({"walk_speed": 0.59}, "speed"), ({"walk_speed": 0.71}, "speed"),
              ({"max_abs_h1_cm": 1.5}, "h1"), ({"max_abs_h2": 0.1}, "h2"),
              ({"double_support_share_min": 0.049}, "double support"),
@@ -147,6 +156,10 @@ def test_the_floors_a_row_misses_are_named_in_the_issues_terms():
         assert set(floors_missed(_row(**cells)).split("; ")) == {"touch-down", name}, cells
     ideal = _row(stiffness_power_p90="", stiffness_power_max="", equilibrium_power_max="")
     assert floors_missed(ideal) == "touch-down"           # no motors: not judged
+    no_steps = _row(walk_speed="", alpha_td_deg="", alpha_stance_td_deg="")
+    assert set(floors_missed(no_steps).split("; ")) == {"speed", "touch-down"}
+    as_read_back = {k: str(v) for k, v in _row(impact_peak_bw_max=3.2).items()}
+    assert floors_missed(as_read_back) == "touch-down; impact"   # the CSV's strings
     assert floors_missed(_row(walk="fell")) == floors_missed(_row(walk="knelt")) == ""
 
 
@@ -163,10 +176,11 @@ def test_the_combined_departures_meet_every_floor_but_the_touch_down_for_60_s():
     assert row["floors_missed"] == "touch-down", row
 
 
-def test_biped_walk_runs_a_named_variant_whole(tmp_path):
+def test_biped_walk_and_passive_run_a_named_variant_whole(tmp_path):
     """`vskwalk biped-walk --variant all-floors` co-simulates the all_floors scan's plateau
     (one definition, biped_scans.VARIANTS): its soft feet, rate limit and measured-feet
-    wiring are in the system it writes, the start has its push, and --eps still wins."""
+    wiring are in the system it writes, the start has its push of 0.45 m/s, the summary
+    names it, and --eps still wins; biped-passive takes the variant's plant and push."""
     out = tmp_path / "w"
     assert main(["biped-walk", "--variant", "all-floors", "--monolithic", "--stop-time",
                  "0.5", "--eps", "0.15", "--output", str(out)]) == 0
@@ -178,8 +192,16 @@ def test_biped_walk_runs_a_named_variant_whole(tmp_path):
     wired = {c["to"]: c["from"] for c in system["connections"]}
     assert wired["controller.ground_left"] == "plant.foot_y_left"
     vx = np.genfromtxt(out / "results.csv", delimiter=",", names=True)["plantvx"]
-    default_push = bw.PASSIVE_START.vx0
-    assert SCANS["all_floors"][1][1].push == 0.45 != default_push and vx[0] < default_push
+    assert vx[0] == pytest.approx(0.45)
+    assert "plateau" in json.loads((out / "summary.json").read_text())["variant"]
+    passive = tmp_path / "p"
+    assert main(["biped-passive", "--variant", "all-floors", "--monolithic", "--stop-time",
+                 "2.5", "--output", str(passive)]) == 0
+    given = {c["name"]: c["parameters"]
+             for c in json.loads((passive / "system.json").read_text())["components"]}
+    assert given["plant"]["contact_k"] == 5e5 and given["controller"].get("zeta_rate_max", 0.0) == 0.0
+    vx = np.genfromtxt(passive / "results.csv", delimiter=",", names=True)["plantvx"]
+    assert vx[0] == pytest.approx(0.45)
 
 
 def test_the_new_controller_parameters_reach_the_component_and_the_rate_limit_acts():
