@@ -27,12 +27,15 @@ from plant import _jit
 from plant._jit import njit
 from plant.ideal_actuator import (IdealActuatorParams, IdealKneeActuator, _jump_energy,
                                   _lag_energy, knee_pair)
-from plant.vsa import (E_PORT1, E_STOP, N_ENERGIES, N_POWERS, STATE_BETA_EQ,
+from plant.vsa import (E_JOULE1, E_JOULE2, E_PORT1, E_STOP, N_ENERGIES, N_POWERS, STATE_BETA_EQ,
                        STATE_BETA_EQ_RATE, STATE_ENERGIES, STATE_PIVOT, STATE_PIVOT_RATE,
                        STATE_STEP_ENERGIES, STATE_TIME, VsaKneeActuator, VsaParams)
 
 ZETA0, BETA0 = 196.6, math.radians(160.0)   # Table I (biped)
 H = 1e-3
+# the energy column of each of the kernel's powers (all but the hard stop's)
+POWER_COLUMNS = tuple(j for j in range(N_ENERGIES) if j != E_STOP)
+assert POWER_COLUMNS[-2:] == (E_JOULE1, E_JOULE2) and len(POWER_COLUMNS) == N_POWERS
 
 
 # ---------------------------------------------------------------------- the baseline
@@ -80,7 +83,7 @@ def _baseline_current(i_cmd: float, omega: float, kt: float, r: float, u: float,
 @njit(cache=True)
 def _baseline_rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star: float,
          beta: float, dbeta: float):
-    """Derivatives of (p, p', β_eq, β_eq') and the seven powers at one instant."""
+    """Derivatives of (p, p', β_eq, β_eq') and the nine powers at one instant."""
     (k0, length, g1, j1, kp1, kd1, kt1, r1, u1, imax1, b1, loss1,
      n2, j2, kp2, kd2, kt2, r2, u2, imax2, b2, loss2, w_s) = drive
     phi = q - beta
@@ -109,7 +112,9 @@ def _baseline_rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: 
               r2 * i2 * i2 + fric2 * omega2,        # Joule + friction, drive 2
               -force_p * v,                         # into the spring via the pivot
               tau_s * w,                            # into the spring via β_eq
-              tau_s * dbeta)                        # from the spring to the knee
+              tau_s * dbeta,                        # from the spring to the knee
+              r1 * i1 * i1,                         # Joule, motor 1
+              r2 * i2 * i2)                         # Joule, motor 2
     return v, domega1 / g1, w, domega2 / n2, powers
 
 
@@ -144,7 +149,7 @@ def _baseline_advance_knee(drive: tuple, lever: tuple, state, knee: int, n: int,
         q += h6 * (d1[2] + 2.0 * d2[2] + 2.0 * d3[2] + d4[2])
         w += h6 * (d1[3] + 2.0 * d2[3] + 2.0 * d3[3] + d4[3])
         for j in range(N_POWERS):
-            acc[j] += h6 * (d1[4][j] + 2.0 * d2[4][j] + 2.0 * d3[4][j] + d4[4][j])
+            acc[POWER_COLUMNS[j]] += h6 * (d1[4][j] + 2.0 * d2[4][j] + 2.0 * d3[4][j] + d4[4][j])
         if p < p_lo or p > p_hi:  # rigid inelastic hard stop of the pivot travel
             p_stop = p_lo if p < p_lo else p_hi
             phi = q - b1

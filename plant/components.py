@@ -330,6 +330,12 @@ def _knee_outputs(leg: str) -> tuple:
         real(f"pivot_{leg}", OUTPUT, "m", f"mode 1: pivot position p of the {leg} knee's lever "
              "(distance from the output end; zeta = vsa_K0 ((vsa_lever_length - p)/p)^2); 0 in "
              "mode 0"),
+        real(f"current_stiffness_{leg}", OUTPUT, "A", f"mode 1: RMS current of the {leg} pivot "
+             "(stiffness) motor over the last step, sqrt(Joule heat / (vsa_m1_R h)); 0 in "
+             "mode 0", 0.0),
+        real(f"current_equilibrium_{leg}", OUTPUT, "A", f"mode 1: RMS current of the {leg} "
+             "equilibrium motor over the last step, sqrt(Joule heat / (vsa_m2_R h)); 0 in "
+             "mode 0", 0.0),
     )
 
 

@@ -207,10 +207,12 @@ def pivot_for_stiffness(params: VsaParams, zeta):
 
 # ---------------------------------------------------------------------- kernel
 # Index of the energy accumulators (J) in VsaKneeActuator.energies[:, k].
-E_EL1, E_EL2, E_LOSS1, E_LOSS2, E_PORT1, E_PORT2, E_KNEE, E_STOP = range(8)
-ENERGY_NAMES = ("el1", "el2", "loss1", "loss2", "port1", "port2", "knee", "stop")
+# joule1, joule2 are the winding part R i² of loss1, loss2 (a breakdown, not an addend).
+E_EL1, E_EL2, E_LOSS1, E_LOSS2, E_PORT1, E_PORT2, E_KNEE, E_STOP, E_JOULE1, E_JOULE2 = range(10)
+ENERGY_NAMES = ("el1", "el2", "loss1", "loss2", "port1", "port2", "knee", "stop", "joule1",
+                "joule2")
 N_ENERGIES = len(ENERGY_NAMES)
-N_POWERS = 7  # accumulators integrated by RK4 (all but E_STOP)
+N_POWERS = 9  # accumulators integrated by RK4 (all but E_STOP)
 
 # The whole mutable state of both knees in one flat float64 array (VsaKneeActuator.snapshot
 # is a copy of it): each per-knee quantity at [offset + knee], the cumulative and the
@@ -246,6 +248,7 @@ def _drive_constants(params: VsaParams) -> tuple:
 
 
 N_DRIVE = 29            # floats of _drive_constants, the entries _drive_tuple reads
+C_INV_R1, C_INV_R2 = 10, 23   # the motors' 1/R among them
 C_P_MIN, C_P_MAX, C_PIVOT_MASS = N_DRIVE, N_DRIVE + 1, N_DRIVE + 2
 
 
@@ -291,7 +294,8 @@ def _current(i_cmd: float, omega: float, kt: float, inv_r: float, u: float,
 @njit(cache=True, inline="always")
 def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_star: float,
          beta: float, dbeta: float):
-    """Derivatives of (p, p', β_eq, β_eq') and the seven powers at one instant."""
+    """Derivatives of (p, p', β_eq, β_eq') and the nine powers at one instant (in the order
+    of ENERGY_NAMES without stop)."""
     (k0, length, g1, inv_g1, inv_j1, kp1, kd1, kt1, inv_g1_kt1, r1, inv_r1, u1, imax1, b1,
      loss1, n2, inv_n2, inv_j2, kp2, kd2, kt2, inv_n2_kt2, r2, inv_r2, u2, imax2, b2, loss2,
      inv_w_s) = drive
@@ -322,7 +326,9 @@ def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_
               r2 * i2 * i2 + fric2 * omega2,        # Joule + friction, drive 2
               -force_p * v,                         # into the spring via the pivot
               tau_s * w,                            # into the spring via β_eq
-              tau_s * dbeta)                        # from the spring to the knee
+              tau_s * dbeta,                        # from the spring to the knee
+              r1 * i1 * i1,                         # Joule, motor 1
+              r2 * i2 * i2)                         # Joule, motor 2
     return v, domega1 * inv_g1, w, domega2 * inv_n2, powers
 
 
@@ -337,7 +343,7 @@ def _substep(drive: tuple, p: float, v: float, q: float, w: float, p_star: float
              q_star: float, b0: float, bm: float, b1: float, dbeta: float, hs: float):
     """One RK4 sub-step of hs of one knee from (p, p', β_eq, β_eq') with the knee angle b0,
     bm, b1 at its start, middle and end: the new (p, p', β_eq, β_eq') and the integrals of
-    the seven powers of :func:`_rhs` over it."""
+    the nine powers of :func:`_rhs` over it."""
     d1 = _rhs(drive, p, v, q, w, p_star, q_star, b0, dbeta)
     h2 = 0.5 * hs
     d2 = _rhs(drive, p + h2 * d1[0], v + h2 * d1[1], q + h2 * d1[2], w + h2 * d1[3],
@@ -353,14 +359,16 @@ def _substep(drive: tuple, p: float, v: float, q: float, w: float, p_star: float
             (_rk4(h6, e1[0], e2[0], e3[0], e4[0]), _rk4(h6, e1[1], e2[1], e3[1], e4[1]),
              _rk4(h6, e1[2], e2[2], e3[2], e4[2]), _rk4(h6, e1[3], e2[3], e3[3], e4[3]),
              _rk4(h6, e1[4], e2[4], e3[4], e4[4]), _rk4(h6, e1[5], e2[5], e3[5], e4[5]),
-             _rk4(h6, e1[6], e2[6], e3[6], e4[6])))
+             _rk4(h6, e1[6], e2[6], e3[6], e4[6]), _rk4(h6, e1[7], e2[7], e3[7], e4[7]),
+             _rk4(h6, e1[8], e2[8], e3[8], e4[8])))
 
 
 @njit(cache=True, inline="always")
 def _book_substep(lever: tuple, energies: tuple, p: float, v: float, q: float, b1: float,
                   powers: tuple):
     """After one sub-step of a knee: its energies (a tuple in the order of ENERGY_NAMES,
-    E_EL1 … E_KNEE = 0 … 6, E_STOP = 7) plus the sub-step's power integrals, and if the
+    E_EL1 … E_KNEE = 0 … 6, E_STOP = 7, E_JOULE1, E_JOULE2 = 8, 9; the powers skip E_STOP)
+    plus the sub-step's power integrals, and if the
     pivot has left its travel, the pivot put on the stop (rigid, inelastic) with the
     energies of that booked. Returns (energies, p, p')."""
     k0, length, p_lo, p_hi, m1 = lever
@@ -376,7 +384,8 @@ def _book_substep(lever: tuple, energies: tuple, p: float, v: float, q: float, b
         p, v = p_stop, 0.0
     return ((energies[0] + powers[0], energies[1] + powers[1], energies[2] + powers[2],
              energies[3] + powers[3], port1, energies[5] + powers[5],
-             energies[6] + powers[6], stop), p, v)
+             energies[6] + powers[6], stop, energies[8] + powers[7],
+             energies[9] + powers[8]), p, v)
 
 
 @njit(cache=True)
@@ -401,7 +410,7 @@ def _advance_knees(constants, state, h: float, n: int,
     v_l, v_r = float(state[STATE_PIVOT_RATE]), float(state[STATE_PIVOT_RATE + 1])
     q_l, q_r = float(state[STATE_BETA_EQ]), float(state[STATE_BETA_EQ + 1])
     w_l, w_r = float(state[STATE_BETA_EQ_RATE]), float(state[STATE_BETA_EQ_RATE + 1])
-    energies_l = energies_r = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    energies_l = energies_r = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     for k in range(n):
         # the knee angle over the sub-step: β(t_k) + β'(t_k) s at its start, middle and end
         s0, sm, s1 = k * hs, (k + 0.5) * hs, (k + 1) * hs
@@ -431,9 +440,10 @@ def _advance_knees(constants, state, h: float, n: int,
 
 #: the values :meth:`VsaKneeActuator.step_outputs` writes for each knee, left knee first:
 #: actual stiffness, equilibrium angle, mean power into the spring over the step, energy
-#: into the spring, mean electrical powers of the pivot and equilibrium motors, pivot position
+#: into the spring, mean electrical powers of the pivot and equilibrium motors, pivot
+#: position, RMS currents of the pivot and equilibrium motors over the step
 STEP_OUTPUTS = ("zeta", "beta_eq", "power", "E_act", "power_stiffness", "power_equilibrium",
-                "pivot")
+                "pivot", "current_stiffness", "current_equilibrium")
 
 
 @njit(cache=True)
@@ -446,6 +456,7 @@ def _advance_knees_with_outputs(constants, state, h: float, n: int,
     _advance_knees(constants, state, h, n, zeta_cmd_left, zeta_cmd_right, beta_eq_cmd_left,
                    beta_eq_cmd_right, beta_left, beta_right, dbeta_left, dbeta_right)
     k0, length = float(constants[0]), float(constants[1])
+    inv_r1_h, inv_r2_h = float(constants[C_INV_R1]) / h, float(constants[C_INV_R2]) / h
     for leg in range(2):
         p = state[STATE_PIVOT + leg]
         ratio = (length - p) / p
@@ -457,6 +468,8 @@ def _advance_knees_with_outputs(constants, state, h: float, n: int,
         out[j + 4] = state[energies + E_EL1] / h
         out[j + 5] = state[energies + E_EL2] / h
         out[j + 6] = p
+        out[j + 7] = math.sqrt(max(state[energies + E_JOULE1], 0.0) * inv_r1_h)
+        out[j + 8] = math.sqrt(max(state[energies + E_JOULE2], 0.0) * inv_r2_h)
 
 
 # ---------------------------------------------------------------------- model
@@ -465,7 +478,7 @@ class VsaKneeActuator:
 
     State per knee: pivot position ``p`` (m) and rate ``dp`` (m/s), equilibrium angle
     ``beta_eq`` (rad) and rate ``dbeta_eq`` (rad/s), and the cumulative energies
-    ``energies`` (J, shape (2, 8), columns :data:`ENERGY_NAMES`); ``step_energies`` are
+    ``energies`` (J, shape (2, N_ENERGIES), columns :data:`ENERGY_NAMES`); ``step_energies`` are
     those of the last step. These attributes are views into one flat float64 array (layout
     ``STATE_*``): they follow the state as it advances (copy to keep a value), and
     assigning to them writes the state. :meth:`snapshot` and :meth:`restore` save and put

@@ -13,9 +13,9 @@ from fmpy.validation import validate_fmu
 
 from plant.ideal_actuator import IdealActuatorParams, IdealKneeActuator
 from plant.params import ParameterError
-from plant.vsa import (E_EL1, E_EL2, E_KNEE, E_LOSS1, E_LOSS2, E_PORT1, E_PORT2, E_STOP,
-                       ENERGY_NAMES, VsaKneeActuator, VsaParams, lever_stiffness,
-                       lever_stiffness_derivative, pivot_for_stiffness)
+from plant.vsa import (E_EL1, E_EL2, E_JOULE1, E_JOULE2, E_KNEE, E_LOSS1, E_LOSS2, E_PORT1,
+                       E_PORT2, E_STOP, ENERGY_NAMES, STEP_OUTPUTS, VsaKneeActuator, VsaParams,
+                       lever_stiffness, lever_stiffness_derivative, pivot_for_stiffness)
 from tests.fmu_host import Instance
 
 ZETA0 = 196.6                      # N m/rad, Table I (biped)
@@ -189,6 +189,9 @@ def test_motor_work_equals_stored_energy_plus_losses():
         beta = beta + dbeta * h               # continuous, piecewise-linear knee angle
     e = actuator.energies
     assert np.all(e[:, E_LOSS1] > 0.0) and np.all(e[:, E_LOSS2] > 0.0)
+    # the winding's share of the drive losses: positive, below them (gear friction is too)
+    assert np.all(0.0 < e[:, E_JOULE1]) and np.all(e[:, E_JOULE1] < e[:, E_LOSS1])
+    assert np.all(0.0 < e[:, E_JOULE2]) and np.all(e[:, E_JOULE2] < e[:, E_LOSS2])
     assert np.abs(e[:, E_KNEE]).max() > 1.0 and np.abs(e[:, E_PORT1]).max() > 0.5
     _assert_energy_balance(actuator, before, beta, rtol=1e-7)
     np.testing.assert_allclose(e[:, E_PORT1] + e[:, E_PORT2],
@@ -220,10 +223,18 @@ def test_holding_a_deflected_knee_is_a_steady_state_that_costs_joule_heat():
     np.testing.assert_allclose(powers["el2"], params.m2_R * i2 ** 2, rtol=1e-9)
     np.testing.assert_allclose(powers["loss1"], powers["el1"], rtol=1e-9)
     np.testing.assert_allclose(powers["loss2"], powers["el2"], rtol=1e-9)
+    np.testing.assert_allclose(powers["joule1"], powers["el1"], rtol=1e-9)   # no friction at rest
+    np.testing.assert_allclose(powers["joule2"], powers["el2"], rtol=1e-9)
+    out = actuator.step_outputs(np.empty(2 * len(STEP_OUTPUTS)), h, *[zeta_cmd] * 2,
+                                *[BETA0] * 2, *beta, 0.0, 0.0).reshape(2, -1)
+    np.testing.assert_allclose(out[:, STEP_OUTPUTS.index("current_stiffness")], np.abs(i1),
+                               rtol=1e-9)
+    np.testing.assert_allclose(out[:, STEP_OUTPUTS.index("current_equilibrium")], np.abs(i2),
+                               rtol=1e-9)
     for name in ("port1", "port2", "knee", "stop"):
         np.testing.assert_allclose(actuator.energies[:, ENERGY_NAMES.index(name)], 0.0,
                                    atol=1e-9)
-    assert actuator.time == pytest.approx(n * h, rel=1e-12)
+    assert actuator.time == pytest.approx((n + 1) * h, rel=1e-12)
 
 
 def test_equilibrium_tracks_against_the_spring_load():
