@@ -206,14 +206,22 @@ def stiffness_law_ran(d) -> bool:
 
 def _vsa_powers(w) -> dict:
     """Electrical power of both knees' stiffness (pivot) and equilibrium motors: max, 90th
-    percentile and mean of |P| over the window ``w``."""
+    percentile and mean of |P| over the window ``w``; and their currents (the thermal
+    rating's measure): the larger knee's RMS over the window (each step weighted by its
+    length) and the largest step's RMS."""
     out = {}
+    steps = np.diff(w["time"], prepend=w["time"][0])      # the step each sample ends
     for kind in ("stiffness", "equilibrium"):
         p = np.abs(np.concatenate([w[f"actuator.power_{kind}_left"],
                                    w[f"actuator.power_{kind}_right"]]))
         out.update({f"vsa_{kind}_power_max": float(np.max(p)),
                     f"vsa_{kind}_power_p90": float(np.percentile(p, 90)),
                     f"vsa_{kind}_power_mean": float(np.mean(p))})
+        if f"actuator.current_{kind}_left" in w.dtype.names and np.sum(steps) > 0.0:
+            i = [w[f"actuator.current_{kind}_{leg}"] for leg in ("left", "right")]
+            out.update({f"vsa_{kind}_current_rms": float(max(
+                            np.sqrt(np.sum(x * x * steps) / np.sum(steps)) for x in i)),
+                        f"vsa_{kind}_current_max": float(max(np.max(x) for x in i))})
     return out
 
 
@@ -282,7 +290,10 @@ def format_summary(name: str, s: dict) -> str:
         if f"vsa_{kind}_power_max" in s:
             lines.append(f"  after step {k}, VSA {kind} motors (electrical): mean {s[f'vsa_{kind}_power_mean']:.1f} W, "
                          f"90th percentile {s[f'vsa_{kind}_power_p90']:.1f} W, "
-                         f"peak {s[f'vsa_{kind}_power_max']:.1f} W")
+                         f"peak {s[f'vsa_{kind}_power_max']:.1f} W"
+                         + (f"; current RMS {s[f'vsa_{kind}_current_rms']:.2f} A, largest "
+                            f"step {s[f'vsa_{kind}_current_max']:.1f} A"
+                            if f"vsa_{kind}_current_rms" in s else ""))
     if "reference" in s:
         r = s["reference"]
         lines.append(f"  reference: {r['harmonics']} harmonics, y fit error max "

@@ -179,7 +179,10 @@ SCANS = {
 GRID_SCANS = ("soft_feet_grid",)        # long: run only when named (--scan)
 DEFAULT_SCANS = tuple(name for name in SCANS if name not in GRID_SCANS)
 
-STIFFNESS_MOTOR_RATING = 60.0   # W, the vsaUT-II pivot's maxon RE 30 (docs/vsa.md)
+# the vsaUT-II motors' ratings (docs/vsa.md): maxon RE 30 24 V (pivot), RE 40 24 V (equilibrium)
+STIFFNESS_MOTOR_RATING = 60.0         # W, RE 30 nominal power
+STIFFNESS_MOTOR_CONTINUOUS = 3.44     # A, RE 30 max continuous current
+EQUILIBRIUM_MOTOR_CONTINUOUS = 6.0    # A, RE 40 nominal current
 
 @dataclass(frozen=True)
 class Floor:
@@ -217,8 +220,14 @@ FLOORS = {
     "stiffness peak": Floor(("stiffness_power_max",), (None,), (STIFFNESS_MOTOR_RATING,),
                             below=False),
     "equilibrium peak": Floor(("equilibrium_power_max",), (None,), (150.0,), below=False),
+    # the motors' thermal ratings (our reading of "inside the motor's rating")
+    "stiffness current": Floor(("stiffness_current_rms",), (None,),
+                               (STIFFNESS_MOTOR_CONTINUOUS,), below=False),
+    "equilibrium current": Floor(("equilibrium_current_rms",), (None,),
+                                 (EQUILIBRIUM_MOTOR_CONTINUOUS,), below=False),
 }
-MOTOR_FLOORS = ("stiffness p90", "stiffness peak", "equilibrium peak")  # none: ideal knees
+MOTOR_FLOORS = ("stiffness p90", "stiffness peak", "equilibrium peak", "stiffness current",
+                "equilibrium current")                                  # none: ideal knees
 
 
 def floors_missed(row: dict) -> str:
@@ -238,7 +247,8 @@ COLUMNS = ("scan", "case", "paper", "passive_steps", "passive_first_speed",
            "walk", "walk_steps", "walk_speed", "max_abs_h1_cm", "max_abs_h2",
            "alpha_td_deg", "alpha_stance_td_deg", "double_support_share_min",
            "impact_peak_bw_max", "foot_speed_td", "hip_power_max", "stiffness_power_max",
-           "stiffness_power_p90", "equilibrium_power_max", "floors_missed")
+           "stiffness_power_p90", "equilibrium_power_max", "stiffness_current_rms",
+           "equilibrium_current_rms", "floors_missed")
 
 
 def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
@@ -289,7 +299,9 @@ def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
     if "vsa_stiffness_power_max" in s:
         row.update(stiffness_power_max=s["vsa_stiffness_power_max"],
                    stiffness_power_p90=s["vsa_stiffness_power_p90"],
-                   equilibrium_power_max=s["vsa_equilibrium_power_max"])
+                   equilibrium_power_max=s["vsa_equilibrium_power_max"],
+                   stiffness_current_rms=s["vsa_stiffness_current_rms"],
+                   equilibrium_current_rms=s["vsa_equilibrium_current_rms"])
     row["floors_missed"] = floors_missed(row)
     return row
 
@@ -337,6 +349,8 @@ def markdown(rows) -> str:
              ("impact BW", ("impact_peak_bw_max",)), ("foot m/s", ("foot_speed_td",)),
              ("stiffness W max / p90", ("stiffness_power_max", "stiffness_power_p90")),
              ("equilibrium W max", ("equilibrium_power_max",)),
+             ("current RMS A stiffness / equilibrium",
+              ("stiffness_current_rms", "equilibrium_current_rms")),
              ("passive first step / last stride m/s",
               ("passive_first_speed", "passive_last_stride_speed")),
              ("floors missed", ("floors_missed",))]

@@ -129,7 +129,8 @@ def _row(**cells):
                alpha_td_deg=75.0, alpha_stance_td_deg=104.0,
                double_support_share_min=0.06, impact_peak_bw_max=2.9, hip_power_max=30.0,
                stiffness_power_p90=5.0, stiffness_power_max=50.0,
-               equilibrium_power_max=90.0)
+               equilibrium_power_max=90.0, stiffness_current_rms=1.2,
+               equilibrium_current_rms=4.0)
     row.update(cells)
     return row
 
@@ -138,7 +139,7 @@ def test_the_floors_a_row_misses_are_named_in_the_issues_terms():
     """The issue's bounds, each side of them: speed 0.65 +- 0.05 m/s, |h1| < 1.5 cm, |h2|
     < 0.1 m/s, touch-down at 70 +- 1.5 and 98.3 +- 1.5 deg, double support >= 5 %, impact
     < 3 body weights, hip < 60 W, stiffness p90 < 20 W, peaks within the RE 30's 60 W,
-    equilibrium <= 150 W."""
+    equilibrium <= 150 W, RMS currents within the RE 30's 3.44 A and the RE 40's 6 A."""
     assert floors_missed(_row()) == "touch-down"
     assert floors_missed(_row(alpha_td_deg=71.4, alpha_stance_td_deg=97.0)) == "none"
     assert floors_missed(_row(alpha_td_deg=71.6, alpha_stance_td_deg=97.0)) == "touch-down"
@@ -151,10 +152,13 @@ def test_the_floors_a_row_misses_are_named_in_the_issues_terms():
              ({"impact_peak_bw_max": 3.0}, "impact"), ({"hip_power_max": 60.0}, "hip power"),
              ({"stiffness_power_p90": 20.0}, "stiffness p90"),
              ({"stiffness_power_max": 60.1}, "stiffness peak"),
-             ({"equilibrium_power_max": 150.1}, "equilibrium peak")]
+             ({"equilibrium_power_max": 150.1}, "equilibrium peak"),
+             ({"stiffness_current_rms": 3.45}, "stiffness current"),
+             ({"equilibrium_current_rms": 6.01}, "equilibrium current")]
     for cells, name in cases:
         assert set(floors_missed(_row(**cells)).split("; ")) == {"touch-down", name}, cells
-    ideal = _row(stiffness_power_p90="", stiffness_power_max="", equilibrium_power_max="")
+    ideal = _row(stiffness_power_p90="", stiffness_power_max="", equilibrium_power_max="",
+                 stiffness_current_rms="", equilibrium_current_rms="")
     assert floors_missed(ideal) == "touch-down"           # no motors: not judged
     no_steps = _row(walk_speed="", alpha_td_deg="", alpha_stance_td_deg="")
     assert set(floors_missed(no_steps).split("; ")) == {"speed", "touch-down"}
