@@ -221,7 +221,8 @@ def _vsa_powers(w) -> dict:
             i = [w[f"actuator.current_{kind}_{leg}"] for leg in ("left", "right")]
             out.update({f"vsa_{kind}_current_rms": float(max(
                             np.sqrt(np.sum(x * x * steps) / np.sum(steps)) for x in i)),
-                        f"vsa_{kind}_current_max": float(max(np.max(x) for x in i))})
+                        f"vsa_{kind}_current_max": float(max(np.max(x[steps > 0.0])
+                                                             for x in i))})
     return out
 
 

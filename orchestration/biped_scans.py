@@ -233,11 +233,13 @@ MOTOR_FLOORS = ("stiffness p90", "stiffness peak", "equilibrium peak", "stiffnes
 def floors_missed(row: dict) -> str:
     """The FLOORS a walked row misses, "; "-joined ("none": it meets them all); "" for a
     run that did not walk to its end (it misses every one; ``walk`` says how it ended).
-    An empty cell misses its floor, except the motor floors' of ideal knees (no motors)."""
+    An empty cell misses its floor; ideal knees (no motor powers) are not judged on the
+    motor floors."""
     if row["walk"] != "walked":
         return ""
+    motors = row["stiffness_power_max"] != ""
     missed = [name for name, floor in FLOORS.items()
-              if not (name in MOTOR_FLOORS and row[floor.cells[0]] == "")
+              if (motors or name not in MOTOR_FLOORS)
               and (any(row[c] == "" for c in floor.cells) or not floor.met(row))]
     return "; ".join(missed) or "none"
 
@@ -300,8 +302,8 @@ def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
         row.update(stiffness_power_max=s["vsa_stiffness_power_max"],
                    stiffness_power_p90=s["vsa_stiffness_power_p90"],
                    equilibrium_power_max=s["vsa_equilibrium_power_max"],
-                   stiffness_current_rms=s["vsa_stiffness_current_rms"],
-                   equilibrium_current_rms=s["vsa_equilibrium_current_rms"])
+                   stiffness_current_rms=s.get("vsa_stiffness_current_rms", ""),
+                   equilibrium_current_rms=s.get("vsa_equilibrium_current_rms", ""))
     row["floors_missed"] = floors_missed(row)
     return row
 

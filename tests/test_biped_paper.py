@@ -160,11 +160,32 @@ def test_the_floors_a_row_misses_are_named_in_the_issues_terms():
     ideal = _row(stiffness_power_p90="", stiffness_power_max="", equilibrium_power_max="",
                  stiffness_current_rms="", equilibrium_current_rms="")
     assert floors_missed(ideal) == "touch-down"           # no motors: not judged
+    unmeasured = _row(stiffness_current_rms="")             # motors, but no current: missed
+    assert floors_missed(unmeasured) == "touch-down; stiffness current"
     no_steps = _row(walk_speed="", alpha_td_deg="", alpha_stance_td_deg="")
     assert set(floors_missed(no_steps).split("; ")) == {"speed", "touch-down"}
     as_read_back = {k: str(v) for k, v in _row(impact_peak_bw_max=3.2).items()}
     assert floors_missed(as_read_back) == "touch-down; impact"   # the CSV's strings
     assert floors_missed(_row(walk="fell")) == floors_missed(_row(walk="knelt")) == ""
+
+
+def test_a_motors_rms_current_weights_each_step_by_its_length():
+    """The summary's RMS current over a window: each sample is the RMS over the step it
+    ends, so sqrt(sum(i^2 dt) / sum(dt)) with the event-located short steps weighted by
+    their length (the first sample ends no step of the window), the larger knee's; the
+    largest step's RMS beside it."""
+    from orchestration.biped_analysis import _vsa_powers
+    names = ["time"] + [f"actuator.{q}_{kind}_{leg}" for q in ("power", "current")
+                        for kind in ("stiffness", "equilibrium") for leg in ("left", "right")]
+    w = np.zeros(4, dtype=[(n, float) for n in names])
+    w["time"] = [0.0, 1e-3, 1.5e-3, 3e-3]
+    w["actuator.current_stiffness_left"] = [9.0, 2.0, 4.0, 1.0]
+    w["actuator.current_stiffness_right"] = [0.0, 1.0, 1.0, 1.0]
+    out = _vsa_powers(w)
+    assert out["vsa_stiffness_current_rms"] == pytest.approx(
+        math.sqrt((4.0 * 1e-3 + 16.0 * 0.5e-3 + 1.0 * 1.5e-3) / 3e-3))
+    assert out["vsa_stiffness_current_max"] == 4.0
+    assert out["vsa_equilibrium_current_rms"] == 0.0
 
 
 @pytest.mark.slow

@@ -347,7 +347,8 @@ def vsa_fmu(fmu_dir, unzipped):
 
 
 OUTPUTS = [f"{prefix}_{leg}" for prefix in ("zeta", "beta_eq", "pivot", "power", "E_act",
-                                            "power_stiffness", "power_equilibrium")
+                                            "power_stiffness", "power_equilibrium",
+                                            "current_stiffness", "current_equilibrium")
            for leg in ("left", "right")]
 
 
@@ -379,9 +380,12 @@ def test_fmu_mode_1_matches_the_model_exactly(vsa_fmu):
         vsa_fmu.fmu.doStep(k * h, h)
         reference.step(h, *inputs.values())
         e = reference.step_energies
+        params = reference.params
+        rms = [[math.sqrt(e[leg, column] * (1.0 / resistance / h)) for leg in range(2)]
+               for column, resistance in ((E_JOULE1, params.m1_R), (E_JOULE2, params.m2_R))]
         expected = np.array([reference.zeta, reference.beta_eq, reference.p,
                              (e[:, E_PORT1] + e[:, E_PORT2]) / h, e[:, E_PORT1] + e[:, E_PORT2],
-                             e[:, E_EL1] / h, e[:, E_EL2] / h]).ravel().tolist()
+                             e[:, E_EL1] / h, e[:, E_EL2] / h, *rms]).ravel().tolist()
         assert vsa_fmu.get_reals(OUTPUTS) == expected
 
 
@@ -420,6 +424,7 @@ def test_fmu_validates_clean_and_declares_the_new_outputs(fmu_dir):
     for leg in ("left", "right"):
         assert variables[f"power_stiffness_{leg}"].unit == "W"
         assert variables[f"pivot_{leg}"].unit == "m"
+        assert variables[f"current_stiffness_{leg}"].unit == "A"
 
 
 @pytest.mark.parametrize("parameters, expected", [
@@ -443,4 +448,5 @@ def test_fmu_mode_0_reports_no_motor_powers(vsa_fmu):
     vsa_fmu.set(zeta_cmd_left=600.0, beta_left=BETA0 - 0.1)
     vsa_fmu.fmu.doStep(0.0, 1e-3)
     assert vsa_fmu.get_reals(["zeta_left", "pivot_left", "power_stiffness_left",
-                              "power_equilibrium_left"]) == [600.0, 0.0, 0.0, 0.0]
+                              "power_equilibrium_left", "current_stiffness_left",
+                              "current_equilibrium_left"]) == [600.0, 0.0, 0.0, 0.0, 0.0, 0.0]
