@@ -49,6 +49,14 @@ class Case:
     push: float = PASSIVE_START.vx0     # the start's forward speed at VLO (m/s)
     law_feet: str = "ground"            # biped_walk.LAW_FEET: the walk's law's foot heights
 
+    def configuration(self) -> tuple:
+        """(BipedParams, the start, the passive walk's and the walk's BipedControlParams)
+        of this case: the defaults with its fields."""
+        return (dataclasses.replace(BipedParams(), **self.plant),
+                dataclasses.replace(PASSIVE_START, vx0=self.push),
+                dataclasses.replace(PASSIVE_CONTROL, **self.control),
+                dataclasses.replace(WALK_CONTROL, **self.control, **self.walk))
+
 
 def _deg(d):
     return math.radians(d)
@@ -255,10 +263,7 @@ COLUMNS = ("scan", "case", "paper", "passive_steps", "passive_first_speed",
 
 def run_case(scan: str, case: Case, walk_stop: float = WALK_STOP) -> dict:
     """The row of one case (a fall or an unfinished chain leaves the later cells empty)."""
-    params = dataclasses.replace(BipedParams(), **case.plant)
-    passive_control = dataclasses.replace(PASSIVE_CONTROL, **case.control)
-    walk_control = dataclasses.replace(WALK_CONTROL, **case.control, **case.walk)
-    start = dataclasses.replace(PASSIVE_START, vx0=case.push)
+    params, start, passive_control, walk_control = case.configuration()
     row = dict.fromkeys(COLUMNS, "")
     row.update(scan=scan, case=case.label, paper=int(case.paper))
     try:

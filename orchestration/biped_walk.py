@@ -159,7 +159,7 @@ def biped_system(control: BipedControlParams, reference=None, stop_time=WALK_STO
 def _plant_output_for(controller_input: str, law_feet: str) -> str:
     """The BipedPlant output wired into a BipedController input (the same name, but for
     the law's foot heights, LAW_FEET)."""
-    ground = "ground_"
+    ground = LAW_FEET["ground"]
     if controller_input.startswith(ground):
         return LAW_FEET[law_feet] + controller_input[len(ground):]
     return controller_input
@@ -259,10 +259,7 @@ def experiment(kind: str, out_dir, fmu_dir=None, stop_time=None, reference=None,
         PASSIVE_CONTROL, WALK_CONTROL
     walk_vsa, law_feet = KNEE_ACTUATORS[actuator], "ground"
     if variant is not None:
-        params = dataclasses.replace(params, **variant.plant)
-        start = dataclasses.replace(start, vx0=variant.push)
-        passive_control = dataclasses.replace(passive_control, **variant.control)
-        walk_control = dataclasses.replace(walk_control, **variant.control, **variant.walk)
+        params, start, passive_control, walk_control = variant.configuration()
         law_feet = variant.law_feet
         walk_vsa = variant.vsa if actuator == "vsa" else None
     if eps is not None:

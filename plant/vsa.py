@@ -310,6 +310,7 @@ def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_
     omega1 = g1 * v
     i1 = _current((kp1 * (p_star - p) - kd1 * v - force_p) * inv_g1_kt1, omega1,
                   kt1, inv_r1, u1, imax1)
+    joule1 = r1 * i1 * i1
     load1 = force_p * inv_g1
     fric1 = loss1 * abs(load1) * math.tanh(omega1 * inv_w_s) + b1 * omega1
     domega1 = (kt1 * i1 - fric1 + load1) * inv_j1
@@ -317,18 +318,19 @@ def _rhs(drive: tuple, p: float, v: float, q: float, w: float, p_star: float, q_
     omega2 = n2 * w
     i2 = _current((kp2 * (q_star - q) - kd2 * w + tau_s) * inv_n2_kt2, omega2,
                   kt2, inv_r2, u2, imax2)
+    joule2 = r2 * i2 * i2
     load2 = -tau_s * inv_n2
     fric2 = loss2 * abs(load2) * math.tanh(omega2 * inv_w_s) + b2 * omega2
     domega2 = (kt2 * i2 - fric2 + load2) * inv_j2
     powers = ((r1 * i1 + kt1 * omega1) * i1,        # electrical, motor 1
               (r2 * i2 + kt2 * omega2) * i2,        # electrical, motor 2
-              r1 * i1 * i1 + fric1 * omega1,        # Joule + friction, drive 1
-              r2 * i2 * i2 + fric2 * omega2,        # Joule + friction, drive 2
+              joule1 + fric1 * omega1,              # Joule + friction, drive 1
+              joule2 + fric2 * omega2,              # Joule + friction, drive 2
               -force_p * v,                         # into the spring via the pivot
               tau_s * w,                            # into the spring via β_eq
               tau_s * dbeta,                        # from the spring to the knee
-              r1 * i1 * i1,                         # Joule, motor 1
-              r2 * i2 * i2)                         # Joule, motor 2
+              joule1,                               # Joule, motor 1
+              joule2)                               # Joule, motor 2
     return v, domega1 * inv_g1, w, domega2 * inv_n2, powers
 
 
